@@ -1,0 +1,46 @@
+# lstm-planner: the two commands a newcomer needs are `make demo` and `make test`.
+SHELL := /bin/bash
+.DEFAULT_GOAL := help
+PYTHON ?= python3
+VENV := .venv
+STAMP := $(VENV)/.requirements-installed
+RUN := scripts/with_env.sh
+
+.PHONY: help setup build demo test test-all bench clean
+
+help:
+	@echo "make demo      plan a path with the shipped model on a built-in map (sets up first)"
+	@echo "make test      run the test suite (sets up first); make test-all adds slow tests"
+	@echo "make setup     create .venv with every dependency and colcon-build into install/"
+	@echo "make bench     run the benchmark scripts"
+
+# The venv is rebuilt only when requirements.txt changes.
+$(STAMP): requirements.txt
+	@test -d $(VENV) || $(PYTHON) -m venv $(VENV)
+	$(VENV)/bin/pip install --disable-pip-version-check -q -r requirements.txt 2>&1 \
+	  | grep -v "^WARNING: Location" || true
+	$(VENV)/bin/python -c "import rclpy, torch, ompl, numpy, scipy" 
+	@touch $@
+
+setup: $(STAMP) build
+
+build: $(STAMP)
+	@$(RUN) colcon build --event-handlers console_cohesion- console_stderr- \
+	  --cmake-args -DPython3_EXECUTABLE=$(abspath $(VENV))/bin/python3 >/dev/null \
+	  || (echo "colcon build failed; see log/latest_build" >&2; exit 1)
+	@echo "colcon build: ok (install/)"
+
+demo: setup
+	$(RUN) python scripts/demo.py
+
+test: setup
+	$(RUN) python -m pytest test -q
+
+test-all: setup
+	$(RUN) python -m pytest test -q -m "slow or not slow"
+
+bench: setup
+	$(RUN) python scripts/bench_dataset.py
+
+clean:
+	rm -rf build install log

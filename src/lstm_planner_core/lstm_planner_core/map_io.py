@@ -1,0 +1,155 @@
+"""Read and write maps in the map_server format (YAML + PGM/PNG), as Nav2 and RViz use it.
+
+Loading follows nav2_map_server: a pixel p in 0..255 has occupancy ``(255 - p) / 255`` (or
+``p / 255`` with ``negate: 1``); in ``trinary`` mode occupancy > occupied_thresh is 100,
+< free_thresh is 0, anything else unknown (-1); ``scale`` maps the band between the thresholds
+linearly onto 0..99; ``raw`` stores the grid values themselves. Image row 0 is the top of the
+map (largest y), so rows are flipped into the grid (row 0 = smallest y).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import yaml
+from PIL import Image
+
+from lstm_planner_core.occupancy_map import MapError, OccupancyMap
+
+TRINARY_FREE = 254
+TRINARY_OCCUPIED = 0
+TRINARY_UNKNOWN = 205
+
+
+@dataclass(frozen=True)
+class MapFileConfig:
+    """How a map is written (the fields of a map_server YAML that shape the image).
+
+    Attributes:
+        mode: ``trinary`` (free/occupied/unknown, what map_saver writes) or ``raw`` (exact).
+        occupied_thresh: occupancy above this is occupied (0..1).
+        free_thresh: occupancy below this is free (0..1).
+        image_format: ``pgm`` or ``png``.
+    """
+
+    mode: str = "trinary"
+    occupied_thresh: float = 0.65
+    free_thresh: float = 0.25
+    image_format: str = "pgm"
+
+    def __post_init__(self) -> None:
+        if self.mode not in ("trinary", "raw"):
+            raise MapError(f"write mode must be 'trinary' or 'raw', got {self.mode!r}")
+        if not 0.0 <= self.free_thresh < self.occupied_thresh <= 1.0:
+            raise MapError("need 0 <= free_thresh < occupied_thresh <= 1")
+        if self.image_format not in ("pgm", "png"):
+            raise MapError(f"image_format must be 'pgm' or 'png', got {self.image_format!r}")
+
+
+def load_map(yaml_path: str | os.PathLike) -> OccupancyMap:
+    """Load a map_server YAML file and its image into an :class:`OccupancyMap`.
+
+    Raises:
+        MapError: the file is missing, unreadable or not a valid map description.
+    """
+    path = Path(yaml_path)
+    try:
+        with open(path, encoding="utf-8") as f:
+            meta = yaml.safe_load(f)
+    except OSError as exc:
+        raise MapError(f"cannot read map file {path}: {exc.strerror or exc}") from exc
+    except yaml.YAMLError as exc:
+        raise MapError(f"map file {path} is not valid YAML: {exc}") from exc
+    if not isinstance(meta, dict):
+        raise MapError(f"map file {path} must hold a YAML mapping")
+    for key in ("image", "resolution", "origin"):
+        if key not in meta:
+            raise MapError(f"map file {path} lacks the required key '{key}'")
+    try:
+        resolution = float(meta["resolution"])
+        origin = [float(v) for v in meta["origin"]]
+        negate = int(meta.get("negate", 0))
+        occupied_thresh = float(meta.get("occupied_thresh", 0.65))
+        free_thresh = float(meta.get("free_thresh", 0.25))
+    except (TypeError, ValueError) as exc:
+        raise MapError(f"map file {path} has a malformed value: {exc}") from exc
+    mode = str(meta.get("mode", "trinary"))
+    if len(origin) != 3:
+        raise MapError(f"map file {path}: origin must be [x, y, yaw], got {meta['origin']}")
+    if not math.isclose(origin[2], 0.0, abs_tol=1e-9):
+        raise MapError(f"map file {path}: origin yaw {origin[2]} is not supported (must be 0)")
+    image_path = Path(meta["image"])
+    if not image_path.is_absolute():
+        image_path = path.parent / image_path
+    try:
+        with Image.open(image_path) as img:
+            img.load()
+            has_alpha = img.mode in ("RGBA", "LA")
+            alpha = np.asarray(img.getchannel("A")) if has_alpha else None
+            pixels = np.asarray(img.convert("L"), dtype=np.float64)
+    except (OSError, ValueError) as exc:
+        raise MapError(f"cannot read map image {image_path}: {exc}") from exc
+    grid = _pixels_to_grid(pixels, alpha, mode, negate, occupied_thresh, free_thresh)
+    return OccupancyMap(np.flipud(grid), resolution, (origin[0], origin[1]),
+                        frame_id=str(meta.get("frame_id", "map")))
+
+
+def _pixels_to_grid(pixels: np.ndarray, alpha: np.ndarray | None, mode: str, negate: int,
+                    occupied_thresh: float, free_thresh: float) -> np.ndarray:
+    """Occupancy values (int8, image row order) of grey pixels, per nav2_map_server."""
+    if mode == "raw":
+        return np.clip(np.where(pixels > 100, -1, pixels), -1, 100).astype(np.int8)
+    occ = pixels / 255.0 if negate else (255.0 - pixels) / 255.0
+    grid = np.full(pixels.shape, -1, dtype=np.int8)
+    if mode == "trinary":
+        grid[occ > occupied_thresh] = 100
+        grid[occ < free_thresh] = 0
+    elif mode == "scale":
+        grid[occ > occupied_thresh] = 100
+        grid[occ < free_thresh] = 0
+        band = (occ >= free_thresh) & (occ <= occupied_thresh)
+        scaled = 99.0 * (occ - free_thresh) / (occupied_thresh - free_thresh)
+        grid[band] = np.rint(scaled[band]).astype(np.int8)
+        if alpha is not None:
+            grid[alpha < 255] = -1
+    else:
+        raise MapError(f"unknown map mode {mode!r} (expected trinary, scale or raw)")
+    return grid
+
+
+def save_map(occupancy: OccupancyMap, yaml_path: str | os.PathLike,
+             config: MapFileConfig = MapFileConfig()) -> Path:
+    """Write ``occupancy`` as a map_server YAML plus image next to it; return the YAML path.
+
+    Trinary mode writes what map_saver writes (free 254, occupied 0, unknown 205), so values
+    between the thresholds become unknown; raw mode keeps every value exactly.
+    """
+    path = Path(yaml_path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    image_path = path.with_suffix("." + config.image_format)
+    grid = np.flipud(occupancy.grid).astype(np.int16)
+    if config.mode == "raw":
+        pixels = np.where(grid < 0, 255, grid).astype(np.uint8)
+    else:
+        pixels = np.full(grid.shape, TRINARY_UNKNOWN, dtype=np.uint8)
+        pixels[(grid >= 0) & (grid <= config.free_thresh * 100)] = TRINARY_FREE
+        pixels[grid >= config.occupied_thresh * 100] = TRINARY_OCCUPIED
+    Image.fromarray(pixels, mode="L").save(image_path)
+    meta = {
+        "image": image_path.name,
+        "mode": config.mode,
+        "resolution": float(occupancy.resolution_m),
+        "origin": [float(occupancy.origin_xy_m[0]), float(occupancy.origin_xy_m[1]), 0.0],
+        "negate": 0,
+        "occupied_thresh": float(config.occupied_thresh),
+        "free_thresh": float(config.free_thresh),
+    }
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    with open(tmp, "w", encoding="utf-8") as f:
+        yaml.safe_dump(meta, f, sort_keys=False)
+    os.replace(tmp, path)
+    return path
