@@ -38,7 +38,9 @@ class MapFileConfig:
 
     mode: str = "trinary"
     occupied_thresh: float = 0.65
-    free_thresh: float = 0.25
+    # 0.196 = (255 - 205) / 255: the unknown shade 205 is not below it, so it reads back as
+    # unknown (with Nav2's 0.25 it would read back as free).
+    free_thresh: float = 0.196
     image_format: str = "pgm"
 
     def __post_init__(self) -> None:
