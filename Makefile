@@ -17,9 +17,9 @@ help:
 # The venv is rebuilt only when requirements.txt changes.
 $(STAMP): requirements.txt
 	@test -d $(VENV) || $(PYTHON) -m venv $(VENV)
-	$(VENV)/bin/pip install --disable-pip-version-check -q -r requirements.txt 2>&1 \
-	  | grep -v "^WARNING: Location" || true
-	$(VENV)/bin/python -c "import rclpy, torch, ompl, numpy, scipy" 
+	set -o pipefail; $(VENV)/bin/pip install --disable-pip-version-check -q \
+	  -r requirements.txt 2>&1 | { grep -v "^WARNING: Location" || true; }
+	$(VENV)/bin/python -c "import rclpy, torch, ompl, numpy, scipy"
 	@touch $@
 
 setup: $(STAMP) build
