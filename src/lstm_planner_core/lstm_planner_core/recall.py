@@ -1,0 +1,391 @@
+"""Path recall (section 3.4): from the start, recall nodes until one is within a threshold of
+the goal (or a step limit), then join the goal.
+
+One numpy engine serves single queries and batches alike (a batch is one forward pass per step
+over all its queries), so a batch gives the same paths as the queries one by one. The engine
+runs the trained :class:`~lstm_planner_core.networks.PathLSTM` with its weights copied to
+numpy (float32 by default), in inference only: no dropout, no gradients, no randomness, so the
+same inputs give the same path, bit for bit.
+
+Speed: the code branch of the network has no recurrence, so its contribution to the first LSTM
+layer's gates (plus all constant biases) is computed once per map (:class:`MapContext`); the
+goal's contribution to the path branch once per query. What is left per step is two small
+matrix products per LSTM layer, fused into one each.
+
+Everything here is in the network frame (normalised ``[-1, 1]^2``, see
+:mod:`lstm_planner_core.frames`): points are float64 ``[..., 2]``, images float32
+``[100, 100]``. :meth:`Recaller.context_for_map` and :meth:`Recaller.recall_world` wrap the
+frame transform for callers that hold world maps and points.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from lstm_planner_core.checkpoint import PathModel
+from lstm_planner_core.frames import NetworkFrame
+from lstm_planner_core.networks import PathLSTM
+from lstm_planner_core.occupancy_map import BlockingConfig, OccupancyMap
+
+_DTYPES = {"float32": np.float32, "float64": np.float64}
+
+
+class RecallError(ValueError):
+    """Raised for recall inputs of the wrong shape or a configuration that cannot work."""
+
+
+@dataclass(frozen=True)
+class RecallConfig:
+    """How recall runs.
+
+    Attributes:
+        goal_threshold: stop when a recalled node is within this distance of the goal
+            (network units; 0.05 = 0.05 m on the paper's maps).
+        max_steps: give up after this many recalled nodes (the goal is joined anyway and the
+            result says the goal was not reached).
+        keep_final_node: keep the node that came within the threshold before the goal (True)
+            or replace it by the goal (False).
+        dtype: ``float32`` (default: the training precision, and half the memory traffic of
+            float64, which dominates single-query latency) or ``float64``.
+    """
+
+    goal_threshold: float = 0.05
+    max_steps: int = 40
+    keep_final_node: bool = True
+    dtype: str = "float32"
+
+    def __post_init__(self) -> None:
+        if not np.isfinite(self.goal_threshold) or self.goal_threshold <= 0:
+            raise RecallError(f"goal_threshold must be > 0, got {self.goal_threshold}")
+        if self.max_steps < 1:
+            raise RecallError(f"max_steps must be >= 1, got {self.max_steps}")
+        if self.dtype not in _DTYPES:
+            raise RecallError(f"dtype must be one of {sorted(_DTYPES)}, got {self.dtype!r}")
+
+
+@dataclass(frozen=True, eq=False)
+class MapContext:
+    """What recall precomputes for one map.
+
+    Attributes:
+        code: float32 ``[108]`` the CAE code of the map's image.
+        gate_const: ``[4 * hidden]`` constant part of the first LSTM layer's gate inputs.
+        frame: the map's network frame, when built from a world map (else None).
+    """
+
+    code: np.ndarray
+    gate_const: np.ndarray
+    frame: NetworkFrame | None = None
+
+
+@dataclass(frozen=True)
+class RecallResult:
+    """One recalled path.
+
+    Attributes:
+        path: float64 ``[T, 2]``: the start, the recalled nodes, the goal (T >= 2).
+        reached_goal: whether a node came within the threshold before the step limit.
+        steps: number of network steps run.
+    """
+
+    path: np.ndarray
+    reached_goal: bool
+    steps: int
+
+
+@dataclass(frozen=True)
+class BatchRecallResult:
+    """Recalled paths of a batch, padded.
+
+    Attributes:
+        paths: float64 ``[B, max_steps + 2, 2]``; row ``i`` holds ``lengths[i]`` points
+            (start, nodes, goal), the rest is NaN.
+        lengths: int64 ``[B]`` points per path.
+        reached_goal: bool ``[B]``.
+        steps: int64 ``[B]`` network steps run per query.
+    """
+
+    paths: np.ndarray
+    lengths: np.ndarray
+    reached_goal: np.ndarray
+    steps: np.ndarray
+
+    def __len__(self) -> int:
+        return int(self.lengths.shape[0])
+
+    def path(self, i: int) -> np.ndarray:
+        """Path ``i`` as ``[T_i, 2]``."""
+        return self.paths[i, :self.lengths[i]]
+
+    def as_list(self) -> list[np.ndarray]:
+        """All paths as a list of ``[T_i, 2]`` arrays."""
+        return [self.path(i) for i in range(len(self))]
+
+    def result(self, i: int) -> RecallResult:
+        """Query ``i`` as a :class:`RecallResult`."""
+        return RecallResult(path=self.path(i).copy(), reached_goal=bool(self.reached_goal[i]),
+                            steps=int(self.steps[i]))
+
+
+def _act(name: str):
+    """numpy version of a branch activation name."""
+    if name == "tanh":
+        return np.tanh
+    if name == "relu":
+        return lambda x: np.maximum(x, 0.0)
+    if name == "sigmoid":
+        return lambda x: 0.5 * np.tanh(0.5 * x) + 0.5
+    return lambda x: x
+
+
+class _Engine:
+    """The path LSTM's recall steps in numpy (weights copied once, float64 or float32)."""
+
+    def __init__(self, lstm: PathLSTM, dtype: type) -> None:
+        cfg = lstm.config
+        self.dtype = dtype
+        self.residual = cfg.output_mode == "residual"
+        self.act = _act(cfg.branch_activation)
+        self.hidden = cfg.hidden_size
+        self.code_hidden = cfg.code_hidden
+        self.path_hidden = cfg.path_hidden
+
+        def arr(t: torch.Tensor | None) -> np.ndarray | None:
+            return None if t is None else t.detach().cpu().double().numpy().astype(dtype)
+
+        sd = {k: arr(v) for k, v in lstm.state_dict().items()}
+        zeros_h = np.zeros(4 * self.hidden, dtype=dtype)
+        self.code_w = sd["code_branch.weight"]
+        self.code_b = sd.get("code_branch.bias")
+        w_path = sd["path_branch.weight"]                      # [Hp, 4]: prev (2), goal (2)
+        self.path_prev_t = np.ascontiguousarray(w_path[:, :2].T)   # [2, Hp]
+        self.path_goal_t = np.ascontiguousarray(w_path[:, 2:].T)   # [2, Hp]
+        self.path_b = sd.get("path_branch.bias")
+        self.fused_t: list[np.ndarray] = []     # per layer [in + H, 4H]: [W_ih | W_hh]^T
+        self.bias: list[np.ndarray] = []
+        for layer in range(cfg.num_layers):
+            w_ih, w_hh = sd[f"cells.{layer}.weight_ih"], sd[f"cells.{layer}.weight_hh"]
+            b = zeros_h.copy()
+            for name in (f"cells.{layer}.bias_ih", f"cells.{layer}.bias_hh"):
+                if sd.get(name) is not None:
+                    b = b + sd[name]
+            if layer == 0:
+                self.code_gate_w = w_ih[:, :self.code_hidden]     # [4H, Hc]
+                w_ih = w_ih[:, self.code_hidden:]
+            self.fused_t.append(np.ascontiguousarray(np.concatenate([w_ih, w_hh], axis=1).T))
+            self.bias.append(b)
+        self.head_t = np.ascontiguousarray(sd["head.weight"].T)     # [H, 2]
+        self.head_b = sd.get("head.bias")
+
+    def gate_const(self, codes: np.ndarray) -> np.ndarray:
+        """``[M, 4H]`` constant first-layer gate input of codes ``[M, 108]``."""
+        z = codes.astype(self.dtype) @ self.code_w.T
+        if self.code_b is not None:
+            z = z + self.code_b
+        return self.act(z) @ self.code_gate_w.T + self.bias[0]
+
+    def run(self, gate_const: np.ndarray, starts: np.ndarray, goals: np.ndarray,
+            config: RecallConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Recall for ``B`` queries.
+
+        Args:
+            gate_const: ``[B, 4H]`` or ``[1, 4H]`` (one map for all).
+            starts, goals: ``[B, 2]``.
+
+        Returns:
+            nodes ``[B, max_steps, 2]`` (undefined after each query's last step), steps
+            ``[B]``, reached ``[B]``.
+        """
+        dt = self.dtype
+        b, h, hp = starts.shape[0], self.hidden, self.path_hidden
+        layers = len(self.fused_t)
+        goals = goals.astype(dt)
+        prev = starts.astype(dt)
+        goal_part = goals @ self.path_goal_t
+        if self.path_b is not None:
+            goal_part = goal_part + self.path_b
+        # Per layer input buffer [B, in + H]: the layer's input, then its previous hidden state.
+        bufs = [np.zeros((b, (hp if k == 0 else h) + h), dtype=dt) for k in range(layers)]
+        cells = [np.zeros((b, h), dtype=dt) for _ in range(layers)]
+        nodes = np.full((b, config.max_steps, 2), np.nan, dtype=np.float64)
+        steps = np.full(b, config.max_steps, dtype=np.int64)
+        reached = np.zeros(b, dtype=bool)
+        active = np.ones(b, dtype=bool)
+        thr2 = config.goal_threshold ** 2
+        d0 = starts.astype(np.float64) - goals
+        at_goal = (d0 * d0).sum(axis=1) <= thr2
+        if at_goal.any():
+            reached[at_goal], steps[at_goal], active[at_goal] = True, 0, False
+        for k in range(config.max_steps):
+            if not active.any():
+                break
+            bufs[0][:, :hp] = self.act(prev @ self.path_prev_t + goal_part)
+            x = None
+            for layer in range(layers):
+                buf = bufs[layer]
+                if layer > 0:
+                    buf[:, :h] = x
+                gates = buf @ self.fused_t[layer]
+                gates += gate_const if layer == 0 else self.bias[layer]
+                sig = 0.5 * np.tanh(0.5 * gates) + 0.5
+                c = sig[:, h:2 * h] * cells[layer] + sig[:, :h] * np.tanh(gates[:, 2 * h:3 * h])
+                cells[layer] = c
+                x = sig[:, 3 * h:] * np.tanh(c)
+                buf[:, -h:] = x
+            out = x @ self.head_t
+            if self.head_b is not None:
+                out = out + self.head_b
+            if self.residual:
+                out = out + prev
+            nodes[:, k] = out
+            diff = out - goals
+            close = active & ((diff * diff).sum(axis=1) <= thr2)
+            steps[close], reached[close] = k + 1, True
+            active &= ~close
+            prev = out
+        return nodes, steps, reached
+
+
+def _points(arr: np.ndarray, name: str) -> np.ndarray:
+    out = np.asarray(arr, dtype=np.float64)
+    if out.ndim == 1:
+        out = out[None, :]
+    if out.ndim != 2 or out.shape[1] != 2:
+        raise RecallError(f"{name} must be [B, 2] (or [2]), got {np.asarray(arr).shape}")
+    return out
+
+
+class Recaller:
+    """Recalls paths with a trained model; thread-compatible, holds no per-query state.
+
+    Example::
+
+        model = load_model("models/paper")                # checkpoint.load_model
+        recaller = Recaller(model, RecallConfig())
+        ctx = recaller.context(image)                      # image float32 [100, 100]
+        res = recaller.recall(ctx, start_net, goal_net)    # RecallResult, path [T, 2]
+        batch = recaller.recall_batch(starts, goals, contexts=ctx)   # BatchRecallResult
+    """
+
+    def __init__(self, model: PathModel, config: RecallConfig = RecallConfig()) -> None:
+        self.model = model
+        self.config = config
+        self._engine = _Engine(model.lstm, _DTYPES[config.dtype])
+
+    def encode(self, images: np.ndarray) -> np.ndarray:
+        """Codes float32 ``[M, 108]`` of images float32 ``[M, 100, 100]`` (or one image)."""
+        imgs = np.asarray(images, dtype=np.float32)
+        size = self.model.cae.config.image_size
+        if imgs.ndim == 2:
+            imgs = imgs[None]
+        if imgs.ndim != 3 or imgs.shape[1:] != (size, size):
+            raise RecallError(f"images must be [M, {size}, {size}], got {imgs.shape}")
+        cae = self.model.cae
+        device = next(cae.parameters()).device
+        with torch.no_grad():
+            codes = cae.encode(torch.from_numpy(imgs).to(device))
+        return codes.cpu().numpy().astype(np.float32)
+
+    def context(self, image: np.ndarray | None = None, code: np.ndarray | None = None,
+                frame: NetworkFrame | None = None) -> MapContext:
+        """Precompute a map's :class:`MapContext` from its image ``[100, 100]`` or code."""
+        if (image is None) == (code is None):
+            raise RecallError("give exactly one of image and code")
+        c = self.encode(image)[0] if code is None else np.asarray(code, dtype=np.float32)
+        if c.shape != (self.model.lstm.config.code_size,):
+            raise RecallError(f"code must be [{self.model.lstm.config.code_size}], "
+                              f"got {c.shape}")
+        return MapContext(code=c, gate_const=self._engine.gate_const(c[None])[0], frame=frame)
+
+    def context_for_map(self, occupancy: OccupancyMap,
+                        blocking: BlockingConfig = BlockingConfig()) -> MapContext:
+        """The context of a world map: its network-frame image under ``blocking``."""
+        frame = NetworkFrame.for_map(occupancy)
+        return self.context(image=frame.image(occupancy.blocked(blocking)), frame=frame)
+
+    def recall(self, context: MapContext, start: np.ndarray, goal: np.ndarray) -> RecallResult:
+        """Recall one path from ``start`` ``[2]`` to ``goal`` ``[2]`` (network frame)."""
+        s, g = _points(start, "start"), _points(goal, "goal")
+        if s.shape[0] != 1 or g.shape[0] != 1:
+            raise RecallError("recall takes one start and one goal; use recall_batch")
+        return self._finish(*self._engine.run(context.gate_const[None], s, g, self.config),
+                            s, g).result(0)
+
+    def recall_world(self, context: MapContext, start_m: np.ndarray,
+                     goal_m: np.ndarray) -> RecallResult:
+        """:meth:`recall` with world points (metres) in and out; needs a context with a frame."""
+        if context.frame is None:
+            raise RecallError("recall_world needs a context from context_for_map")
+        res = self.recall(context, context.frame.world_to_net(start_m),
+                          context.frame.world_to_net(goal_m))
+        path = context.frame.net_to_world(res.path)
+        # The endpoints are the caller's own points, exactly.
+        path[0], path[-1] = np.asarray(start_m, dtype=np.float64), np.asarray(goal_m,
+                                                                             dtype=np.float64)
+        return RecallResult(path=path, reached_goal=res.reached_goal, steps=res.steps)
+
+    def recall_batch(self, starts: np.ndarray, goals: np.ndarray,
+                     contexts: MapContext | list[MapContext] | None = None,
+                     codes: np.ndarray | None = None,
+                     chunk: int = 4096) -> BatchRecallResult:
+        """Recall ``B`` paths in batched forward passes.
+
+        Args:
+            starts, goals: ``[B, 2]`` network-frame points.
+            contexts: one context for all queries, or a list of ``B`` contexts.
+            codes: alternatively float ``[108]`` (one map) or ``[B, 108]`` codes.
+            chunk: queries per forward pass (bounds memory).
+        """
+        s, g = _points(starts, "starts"), _points(goals, "goals")
+        if s.shape != g.shape:
+            raise RecallError(f"starts {s.shape} and goals {g.shape} differ")
+        consts = self._batch_consts(contexts, codes, s.shape[0])
+        parts = []
+        for lo in range(0, s.shape[0], max(1, chunk)):
+            hi = lo + max(1, chunk)
+            gc = consts if consts.shape[0] == 1 else consts[lo:hi]
+            parts.append(self._engine.run(gc, s[lo:hi], g[lo:hi], self.config))
+        if not parts:
+            empty = np.zeros((0, self.config.max_steps, 2))
+            return self._finish(empty, np.zeros(0, np.int64), np.zeros(0, bool), s, g)
+        return self._finish(np.concatenate([p[0] for p in parts]),
+                            np.concatenate([p[1] for p in parts]),
+                            np.concatenate([p[2] for p in parts]), s, g)
+
+    def _batch_consts(self, contexts: MapContext | list[MapContext] | None,
+                      codes: np.ndarray | None, n: int) -> np.ndarray:
+        if (contexts is None) == (codes is None):
+            raise RecallError("give exactly one of contexts and codes")
+        if isinstance(contexts, MapContext):
+            return contexts.gate_const[None]
+        if contexts is not None:
+            if len(contexts) != n:
+                raise RecallError(f"{len(contexts)} contexts for {n} queries")
+            return np.stack([c.gate_const for c in contexts]) if n else np.zeros((0, 1))
+        c = np.asarray(codes, dtype=np.float32)
+        size = self.model.lstm.config.code_size
+        if c.ndim == 1:
+            c = c[None]
+        if c.ndim != 2 or c.shape[1] != size or c.shape[0] not in (1, n):
+            raise RecallError(f"codes must be [{size}] or [{n}, {size}], got {c.shape}")
+        return self._engine.gate_const(c)
+
+    def _finish(self, nodes: np.ndarray, steps: np.ndarray, reached: np.ndarray,
+                starts: np.ndarray, goals: np.ndarray) -> BatchRecallResult:
+        """Assemble padded paths: start, nodes (the last one dropped if not kept), goal."""
+        b, max_steps = nodes.shape[0], self.config.max_steps
+        kept = steps.copy()
+        if not self.config.keep_final_node:
+            kept = np.where(reached & (steps > 0), steps - 1, steps)
+        paths = np.full((b, max_steps + 2, 2), np.nan, dtype=np.float64)
+        paths[:, 0] = starts
+        cols = np.arange(max_steps)[None, :]
+        take = cols < kept[:, None]
+        paths[:, 1:max_steps + 1][take] = nodes[take]
+        lengths = kept + 2
+        paths[np.arange(b), lengths - 1] = goals
+        return BatchRecallResult(paths=paths, lengths=lengths.astype(np.int64),
+                                 reached_goal=reached, steps=steps)
