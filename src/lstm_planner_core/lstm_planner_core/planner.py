@@ -1,0 +1,660 @@
+"""The learned planner with a validity guarantee: network proposal, exact check, repair, fallback.
+
+``LearnedPlanner.plan(map, start, goal)`` returns a :class:`PlanResult` and never raises:
+
+1. Inputs are validated first: non-finite or mis-shaped points give INVALID_INPUT, a map that is
+   not a usable :class:`OccupancyMap` gives INVALID_MAP, a start (goal) outside the map gives
+   START_OUTSIDE_MAP (GOAL_OUTSIDE_MAP), a start (goal) touching a blocked cell gives
+   START_OCCUPIED (GOAL_OCCUPIED).
+2. The network stage (a :class:`PathProposer`; the real one recalls with the CAE + LSTM in the
+   network frame of :mod:`lstm_planner_core.frames`) proposes a path in world metres.
+3. The proposal, pinned to the exact start and goal, is checked on the *full-resolution* map as
+   given, with the exact closed-square rule of :mod:`lstm_planner_core.collision`.
+   Free: source NETWORK (vertices pruned by exact checks when ``shortcut`` is on).
+4. Otherwise, with repair on, every colliding stretch is replaced by an RRT-Connect path
+   (:mod:`lstm_planner_core.expert`) between the nearest valid nodes around it, within
+   ``repair_time_budget_s`` for all stretches together, and the result is shortcut: source
+   REPAIR. If a stretch cannot be repaired, a full RRT-Connect plan from start to goal within
+   ``fallback_time_budget_s`` is the fallback: source FALLBACK. Only then NO_VALID_PATH (or
+   TIMEOUT when the fallback ran out of time).
+5. Whatever the source, the final path is checked once more, last; a SUCCESS path never
+   touches a blocked cell.
+
+With repair off, the status is SUCCESS exactly when the network's path is collision-free, else
+NO_VALID_PATH with the network's (pinned) path returned for inspection.
+
+Determinism: the same map content, blocking config, start and goal give the identical path, bit
+for bit: every sampling seed is derived from a hash of the map's bytes and the query. (A repair
+or fallback that hits its time budget can only change that outcome by timing.)
+
+Per-map work (blocked mask, network frame and image, the proposer's map encoding, the OMPL
+set-up) is cached by map content, so planning many goals on one map pays for it once.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import logging
+import math
+import re
+import threading
+import time
+import weakref
+from collections import OrderedDict
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Protocol, Sequence
+
+import numpy as np
+from scipy import ndimage
+
+from lstm_planner_core.collision import points_blocked, polyline_blocked, segments_blocked
+from lstm_planner_core.frames import NetworkFrame
+from lstm_planner_core.occupancy_map import BlockingConfig, OccupancyMap
+from lstm_planner_core.planner_types import PathSource, PlanResult, PlanStatus
+
+LOG = logging.getLogger(__name__)
+
+_DEVICE_PATTERN = re.compile(r"^(cpu|auto|cuda(:\d+)?)$")
+
+
+class PlannerConfigError(ValueError):
+    """Raised for a planner configuration that cannot be used."""
+
+
+class ModelLoadError(RuntimeError):
+    """Raised when a model directory is missing, incomplete or holds a corrupt checkpoint."""
+
+
+@dataclass(frozen=True)
+class PlannerConfig:
+    """Settings of the learned planner.
+
+    Attributes:
+        goal_tolerance_m: recall stops once a node is within this distance (metres, world
+            frame) of the goal, then joins the goal.
+        max_recall_steps: at most this many nodes are recalled before joining the goal.
+        blocking: how occupancy values become blocked cells (threshold, unknown, robot radius).
+        repair: repair colliding stretches and fall back to a full plan (the guarantee).
+        repair_time_budget_s: wall time for repairing all colliding stretches of one query.
+        fallback_time_budget_s: wall time for the full fallback plan of one query.
+        shortcut: prune path vertices wherever a straight segment is free (exact check).
+        device: torch device of the network (``cpu``, ``cuda``, ``cuda:N``, or ``auto``:
+            CUDA when available, else CPU).
+        map_cache_size: how many maps keep their per-map work cached.
+    """
+
+    goal_tolerance_m: float = 0.05
+    max_recall_steps: int = 60
+    blocking: BlockingConfig = field(default_factory=BlockingConfig)
+    repair: bool = True
+    repair_time_budget_s: float = 0.5
+    fallback_time_budget_s: float = 2.0
+    shortcut: bool = True
+    device: str = "cpu"
+    map_cache_size: int = 4
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.goal_tolerance_m, (int, float))
+                and math.isfinite(self.goal_tolerance_m) and self.goal_tolerance_m > 0.0):
+            raise PlannerConfigError(
+                f"goal_tolerance_m must be finite and > 0, got {self.goal_tolerance_m!r}")
+        if isinstance(self.max_recall_steps, bool) or not isinstance(self.max_recall_steps, int) \
+                or self.max_recall_steps < 1:
+            raise PlannerConfigError(
+                f"max_recall_steps must be an integer >= 1, got {self.max_recall_steps!r}")
+        if not isinstance(self.blocking, BlockingConfig):
+            raise PlannerConfigError(f"blocking must be a BlockingConfig, got {self.blocking!r}")
+        for name in ("repair_time_budget_s", "fallback_time_budget_s"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0.0):
+                raise PlannerConfigError(f"{name} must be finite and > 0, got {value!r}")
+        if not isinstance(self.device, str) or not _DEVICE_PATTERN.match(self.device):
+            raise PlannerConfigError(
+                f"device must be 'cpu', 'auto', 'cuda' or 'cuda:N', got {self.device!r}")
+        if isinstance(self.map_cache_size, bool) or not isinstance(self.map_cache_size, int) \
+                or self.map_cache_size < 1:
+            raise PlannerConfigError(
+                f"map_cache_size must be an integer >= 1, got {self.map_cache_size!r}")
+
+
+@dataclass(eq=False)
+class MapContext:
+    """Everything computed once per (map content, blocking config), shared by all queries.
+
+    Attributes:
+        occupancy: the map as given.
+        blocking: the blocking config the mask was made with.
+        digest: 32-byte hash of the map's content, geometry and blocking config.
+        blocked: bool ``[rows, cols]`` blocked mask at full resolution (read-only).
+        frame: the map's network frame.
+        extras: per-map state of the proposer (e.g. the CAE code), keyed by its own names.
+    """
+
+    occupancy: OccupancyMap
+    blocking: BlockingConfig
+    digest: bytes
+    blocked: np.ndarray
+    frame: NetworkFrame
+    extras: dict[str, Any] = field(default_factory=dict)
+    _image: np.ndarray | None = None
+    _components: np.ndarray | None = None
+    _expert: Any = None
+
+    @property
+    def image(self) -> np.ndarray:
+        """The network's input image float32 ``[100, 100]`` (computed once)."""
+        if self._image is None:
+            image = self.frame.image(self.blocked)
+            image.setflags(write=False)
+            self._image = image
+        return self._image
+
+    def connected(self, a_m: np.ndarray, b_m: np.ndarray) -> bool:
+        """Whether free points ``a`` and ``b`` (world metres) can be joined by any free path.
+
+        Exact under the closed-square rule: a path can pass from one cell to another only
+        through a shared edge of two free cells (a corner touches all four cells around it), so
+        two free points are joinable exactly when their cells are 4-connected through free
+        cells. The labels are computed once per map.
+        """
+        if self._components is None:
+            labels, _ = ndimage.label(~self.blocked)  # default structure: 4-connectivity
+            labels.setflags(write=False)
+            self._components = labels
+        cells = np.floor(self.occupancy.world_to_cell(np.stack([a_m, b_m]))).astype(np.intp)
+        la = self._components[cells[0, 1], cells[0, 0]]
+        lb = self._components[cells[1, 1], cells[1, 0]]
+        return bool(la != 0 and la == lb)
+
+    def expert(self) -> Any:
+        """The RRT-Connect expert of this map (built once), used for repair and fallback."""
+        if self._expert is None:
+            from lstm_planner_core.expert import ExpertConfig, ExpertPlanner, Teacher
+            self._expert = ExpertPlanner(self.occupancy, self.blocking,
+                                         ExpertConfig(teacher=Teacher.RRT_CONNECT))
+        return self._expert
+
+
+class PathProposer(Protocol):
+    """The network stage of the planner (the seam that tests use to inject bad proposals)."""
+
+    def propose(self, context: MapContext, starts_m: np.ndarray,
+                goals_m: np.ndarray) -> Sequence[np.ndarray]:
+        """Propose one path per query, all queries of one map at once.
+
+        Args:
+            context: the map's cached context (image, frame, ``extras`` for per-map state).
+            starts_m: float64 ``[N, 2]`` starts (world metres, inside the map and free).
+            goals_m: float64 ``[N, 2]`` goals (world metres, inside the map and free).
+
+        Returns:
+            N arrays float ``[T_i, 2]`` in world metres, start first and goal last; the planner
+            pins the first and last node to the exact start and goal, so they may differ from
+            them by rounding. Any other content (NaN, nodes in obstacles) is caught by the
+            check.
+        """
+        ...
+
+
+class NetworkProposer:
+    """The real network stage: the CAE + LSTM of a trained model, recalled in numpy.
+
+    Per map, the CAE code of the map's network image and the constant gate input it gives are
+    computed once and kept in the map context. All queries of one call are recalled in one
+    batched pass (a single query is a batch of one: the same engine, the same path). The goal
+    threshold is ``goal_tolerance_m`` in network units, but never below one network cell,
+    the finest distance the network can resolve on a large map.
+    """
+
+    _EXTRAS_KEY = "recall_context"
+
+    def __init__(self, model: Any, config: PlannerConfig = PlannerConfig()) -> None:
+        from lstm_planner_core.recall import RecallConfig, Recaller
+        self.model = model
+        self.config = config
+        self._recall_config = RecallConfig
+        self._recaller_cls = Recaller
+        self._recallers: dict[float, Any] = {}
+        self._lock = threading.Lock()
+
+    @classmethod
+    def from_model_dir(cls, path: str | Path,
+                       config: PlannerConfig = PlannerConfig()) -> "NetworkProposer":
+        """Load the model in directory (or checkpoint file) ``path`` onto ``config.device``.
+
+        Raises:
+            ModelLoadError: missing, incomplete or corrupt model, or an unusable device.
+        """
+        from lstm_planner_core.checkpoint import CheckpointError, load_model
+        model_path = Path(path)
+        if not model_path.exists():
+            raise ModelLoadError(f"model not found: {model_path} does not exist")
+        try:
+            model = load_model(model_path, map_location=_torch_device(config.device))
+        except (CheckpointError, OSError, RuntimeError, ValueError) as exc:
+            raise ModelLoadError(f"cannot load the model in {model_path}: {exc}") from exc
+        return cls(model, config)
+
+    def _recaller(self, frame: NetworkFrame) -> Any:
+        threshold = max(frame.length_to_net(self.config.goal_tolerance_m),
+                        2.0 / frame.net_size_cells)
+        with self._lock:
+            recaller = self._recallers.get(threshold)
+            if recaller is None:
+                recaller = self._recaller_cls(self.model, self._recall_config(
+                    goal_threshold=threshold, max_steps=self.config.max_recall_steps))
+                self._recallers[threshold] = recaller
+            return recaller
+
+    def propose(self, context: MapContext, starts_m: np.ndarray,
+                goals_m: np.ndarray) -> list[np.ndarray]:
+        """Recall one path per query (world metres), all queries in one batched pass."""
+        recaller = self._recaller(context.frame)
+        recall_context = context.extras.get(self._EXTRAS_KEY)
+        if recall_context is None:
+            recall_context = recaller.context(image=context.image, frame=context.frame)
+            context.extras[self._EXTRAS_KEY] = recall_context
+        frame = context.frame
+        batch = recaller.recall_batch(frame.world_to_net(starts_m), frame.world_to_net(goals_m),
+                                      contexts=recall_context)
+        return [frame.net_to_world(p) for p in batch.as_list()]
+
+
+def _torch_device(device: str) -> str:
+    """The torch device string of a config device (``auto``: CUDA when available)."""
+    if device != "auto":
+        return device
+    import torch
+    return "cuda" if torch.cuda.is_available() else "cpu"
+
+
+def map_digest(occupancy: OccupancyMap, blocking: BlockingConfig) -> bytes:
+    """32-byte BLAKE2b digest of a map's grid, geometry and the blocking config."""
+    h = hashlib.blake2b(digest_size=32)
+    h.update(np.asarray(occupancy.grid.shape, dtype=np.int64).tobytes())
+    h.update(np.asarray([occupancy.resolution_m, *occupancy.origin_xy_m],
+                        dtype=np.float64).tobytes())
+    h.update(np.asarray([blocking.occupied_threshold, int(blocking.unknown_is_obstacle)],
+                        dtype=np.int64).tobytes())
+    h.update(np.float64(blocking.robot_radius_m).tobytes())
+    h.update(np.ascontiguousarray(occupancy.grid).tobytes())
+    return h.digest()
+
+
+def query_seed(digest: bytes, start_m: np.ndarray, goal_m: np.ndarray, salt: int = 0) -> int:
+    """A 31-bit sampling seed from the map digest, the query's exact bytes and a salt."""
+    h = hashlib.blake2b(digest_size=8)
+    h.update(digest)
+    h.update(np.asarray(start_m, dtype=np.float64).tobytes())
+    h.update(np.asarray(goal_m, dtype=np.float64).tobytes())
+    h.update(np.int64(salt).tobytes())
+    return int.from_bytes(h.digest(), "little") & 0x7FFFFFFF
+
+
+class _MapCache:
+    """Contexts by content digest (LRU), with a weak identity index to skip re-hashing."""
+
+    def __init__(self, size: int) -> None:
+        self._size = size
+        self._by_digest: OrderedDict[bytes, MapContext] = OrderedDict()
+        self._digest_of: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+        self._lock = threading.Lock()
+
+    def get(self, occupancy: OccupancyMap, blocking: BlockingConfig) -> MapContext:
+        with self._lock:
+            digests = self._digest_of.get(occupancy)
+            digest = digests.get(blocking) if digests else None
+            if digest is None:
+                digest = map_digest(occupancy, blocking)
+                self._digest_of.setdefault(occupancy, {})[blocking] = digest
+            context = self._by_digest.get(digest)
+            if context is not None:
+                self._by_digest.move_to_end(digest)
+                return context
+            context = MapContext(occupancy=occupancy, blocking=blocking, digest=digest,
+                                 blocked=occupancy.blocked(blocking),
+                                 frame=NetworkFrame.for_map(occupancy))
+            self._by_digest[digest] = context
+            while len(self._by_digest) > self._size:
+                self._by_digest.popitem(last=False)
+            return context
+
+
+@dataclass(frozen=True)
+class _Query:
+    """One validated query (or its rejection)."""
+
+    start_m: np.ndarray | None
+    goal_m: np.ndarray | None
+    rejection: PlanResult | None = None
+
+
+class LearnedPlanner:
+    """CAE + LSTM recall with exact checking, RRT-Connect repair and OMPL fallback.
+
+    Build it with :meth:`from_model_dir` (the real network) or directly with any
+    :class:`PathProposer` (tests inject deliberately bad ones).
+    """
+
+    def __init__(self, proposer: PathProposer, config: PlannerConfig = PlannerConfig()) -> None:
+        if not isinstance(config, PlannerConfig):
+            raise PlannerConfigError(f"config must be a PlannerConfig, got {config!r}")
+        self.proposer = proposer
+        self.config = config
+        self._cache = _MapCache(config.map_cache_size)
+
+    @classmethod
+    def from_model_dir(cls, path: str | Path,
+                       config: PlannerConfig = PlannerConfig()) -> "LearnedPlanner":
+        """Load the shipped or trained model in ``path`` once.
+
+        Raises:
+            ModelLoadError: the directory is missing, incomplete or its checkpoint is corrupt.
+        """
+        return cls(NetworkProposer.from_model_dir(path, config), config)
+
+    # ---------------------------------------------------------------- public planning API
+
+    def plan(self, occupancy: OccupancyMap, start_m: Any, goal_m: Any,
+             allow_repair: bool | None = None) -> PlanResult:
+        """Plan one query; never raises (see the module docstring for the statuses)."""
+        t0 = time.perf_counter()
+        try:
+            return self._plan_many(occupancy, [start_m], [goal_m], allow_repair, t0)[0]
+        except Exception as exc:  # the promise: no exception escapes plan()
+            LOG.exception("planner failed internally")
+            return PlanResult(PlanStatus.UNKNOWN, planning_time_s=time.perf_counter() - t0,
+                              message=f"internal planner error: {type(exc).__name__}: {exc}")
+
+    def plan_batch(self, occupancy: OccupancyMap, starts_m: Any, goals_m: Any,
+                   allow_repair: bool | None = None) -> list[PlanResult]:
+        """Plan N queries on one map with one network pass for all of them; never raises.
+
+        Args:
+            occupancy: the map.
+            starts_m: ``[N, 2]`` starts (world metres).
+            goals_m: ``[N, 2]`` goals (world metres).
+            allow_repair: override of ``config.repair`` (None: use the config).
+
+        Returns:
+            N results in input order. Each result's ``planning_time_s`` is its share of the
+            shared work (validation and the network pass, divided evenly) plus its own
+            checking, repair and fallback time.
+        """
+        t0 = time.perf_counter()
+        try:
+            starts = np.asarray(starts_m, dtype=np.float64)
+            goals = np.asarray(goals_m, dtype=np.float64)
+        except (TypeError, ValueError) as exc:
+            n = len(starts_m) if hasattr(starts_m, "__len__") else 1
+            return [PlanResult(PlanStatus.INVALID_INPUT, message=f"bad query arrays: {exc}")
+                    for _ in range(n)]
+        if starts.ndim != 2 or starts.shape[1:] != (2,) or goals.shape != starts.shape:
+            n = starts.shape[0] if starts.ndim >= 1 else 1
+            message = (f"starts and goals must both be [N, 2], got {starts.shape} and "
+                       f"{goals.shape}")
+            return [PlanResult(PlanStatus.INVALID_INPUT, message=message) for _ in range(n)]
+        try:
+            return self._plan_many(occupancy, list(starts), list(goals), allow_repair, t0)
+        except Exception as exc:  # the promise: no exception escapes plan_batch()
+            LOG.exception("planner failed internally")
+            elapsed = time.perf_counter() - t0
+            return [PlanResult(PlanStatus.UNKNOWN, planning_time_s=elapsed,
+                               message=f"internal planner error: {type(exc).__name__}: {exc}")
+                    for _ in range(starts.shape[0])]
+
+    def map_context(self, occupancy: OccupancyMap) -> MapContext:
+        """The cached per-map context (blocked mask, frame, image, encodings) of ``occupancy``."""
+        return self._cache.get(occupancy, self.config.blocking)
+
+    # ----------------------------------------------------------------------- internals
+
+    def _plan_many(self, occupancy: Any, starts: list[Any], goals: list[Any],
+                   allow_repair: bool | None, t0: float) -> list[PlanResult]:
+        repair = self.config.repair if allow_repair is None else bool(allow_repair)
+        n = len(starts)
+        if n == 0:
+            return []
+        context, map_error = self._context_or_error(occupancy)
+        if context is None:
+            return [PlanResult(PlanStatus.INVALID_MAP, message=map_error,
+                               planning_time_s=(time.perf_counter() - t0) / n)
+                    for _ in range(n)]
+        queries = [self._validate(context, s, g) for s, g in zip(starts, goals)]
+        todo = [i for i, q in enumerate(queries) if q.rejection is None]
+        proposals: list[np.ndarray] = []
+        if todo:
+            proposals = list(self.proposer.propose(
+                context, np.stack([queries[i].start_m for i in todo]),
+                np.stack([queries[i].goal_m for i in todo])))
+            if len(proposals) != len(todo):
+                raise RuntimeError(f"the proposer returned {len(proposals)} paths for "
+                                   f"{len(todo)} queries")
+        shared_s = (time.perf_counter() - t0) / n
+        results: list[PlanResult] = []
+        proposal_of = dict(zip(todo, proposals))
+        for i, query in enumerate(queries):
+            if query.rejection is not None:
+                results.append(_with_time(query.rejection, shared_s))
+                continue
+            t_query = time.perf_counter()
+            result = self._finish(context, query.start_m, query.goal_m, proposal_of[i], repair)
+            results.append(_with_time(result, shared_s + time.perf_counter() - t_query))
+        return results
+
+    def _context_or_error(self, occupancy: Any) -> tuple[MapContext | None, str]:
+        if not isinstance(occupancy, OccupancyMap):
+            return None, f"map must be an OccupancyMap, got {type(occupancy).__name__}"
+        try:
+            context = self._cache.get(occupancy, self.config.blocking)
+        except ValueError as exc:
+            return None, f"unusable map: {exc}"
+        if bool(context.blocked.all()):
+            return None, "every cell of the map is blocked"
+        return context, ""
+
+    @staticmethod
+    def _validate(context: MapContext, start: Any, goal: Any) -> _Query:
+        points = []
+        for name, value in (("start", start), ("goal", goal)):
+            try:
+                point = np.asarray(value, dtype=np.float64)
+            except (TypeError, ValueError):
+                return _Query(None, None, PlanResult(
+                    PlanStatus.INVALID_INPUT, message=f"{name} is not a point: {value!r}"))
+            if point.shape != (2,):
+                return _Query(None, None, PlanResult(
+                    PlanStatus.INVALID_INPUT,
+                    message=f"{name} must be (x, y), got shape {point.shape}"))
+            if not np.isfinite(point).all():
+                return _Query(None, None, PlanResult(
+                    PlanStatus.INVALID_INPUT, message=f"{name} is not finite: {point.tolist()}"))
+            points.append(point.copy())
+        start_m, goal_m = points
+        occ = context.occupancy
+        inside = occ.contains(np.stack(points))
+        if not inside[0]:
+            return _Query(None, None, PlanResult(
+                PlanStatus.START_OUTSIDE_MAP,
+                message=f"start {start_m.tolist()} is outside the map {occ.extent_m}"))
+        if not inside[1]:
+            return _Query(None, None, PlanResult(
+                PlanStatus.GOAL_OUTSIDE_MAP,
+                message=f"goal {goal_m.tolist()} is outside the map {occ.extent_m}"))
+        hit = points_blocked(context.blocked, occ.world_to_cell(np.stack(points)))
+        if hit[0]:
+            return _Query(None, None, PlanResult(
+                PlanStatus.START_OCCUPIED, message=f"start {start_m.tolist()} is in an obstacle"))
+        if hit[1]:
+            return _Query(None, None, PlanResult(
+                PlanStatus.GOAL_OCCUPIED, message=f"goal {goal_m.tolist()} is in an obstacle"))
+        return _Query(start_m, goal_m)
+
+    def _finish(self, context: MapContext, start_m: np.ndarray, goal_m: np.ndarray,
+                proposal: Any, repair: bool) -> PlanResult:
+        """Check the proposal, then repair / fall back as needed; check the result last."""
+        path = _pin_endpoints(proposal, start_m, goal_m)
+        cells = context.occupancy.world_to_cell(path)
+        bad = polyline_blocked(context.blocked, cells)
+        if not bad.any():
+            if self.config.shortcut:
+                path = self._shortcut(context, path)
+            return self._checked(context, path, PathSource.NETWORK)
+        if not repair:
+            return PlanResult(PlanStatus.NO_VALID_PATH, path_m=path,
+                              message=f"the network's path collides on {int(bad.sum())} of "
+                                      f"{bad.size} segments (repair off)")
+        if not context.connected(start_m, goal_m):
+            return PlanResult(PlanStatus.NO_VALID_PATH,
+                              message="the goal is unreachable: start and goal lie in "
+                                      "different free regions of the map")
+        seed = query_seed(context.digest, start_m, goal_m)
+        repaired = self._repair(context, path, cells, bad, seed)
+        if repaired is not None:
+            if self.config.shortcut:
+                repaired = self._shortcut(context, repaired)
+            return self._checked(context, repaired, PathSource.REPAIR)
+        return self._fallback(context, start_m, goal_m, seed)
+
+    def _repair(self, context: MapContext, path: np.ndarray, cells: np.ndarray,
+                bad: np.ndarray, seed: int) -> np.ndarray | None:
+        """Replace each colliding stretch by an RRT-Connect path between the nearest valid
+        nodes around it; None when a stretch cannot be repaired within the budget."""
+        from lstm_planner_core.expert import ExpertStatus
+        node_ok = ~points_blocked(context.blocked, cells)
+        node_ok[0] = node_ok[-1] = True  # start and goal are validated free
+        deadline = time.perf_counter() + self.config.repair_time_budget_s
+        pieces: list[np.ndarray] = []
+        last = 0  # index of the last node already placed (a valid node)
+        for k, (left, right) in enumerate(_colliding_stretches(bad, node_ok)):
+            pieces.append(path[last:left + 1])
+            remaining = deadline - time.perf_counter()
+            if remaining <= 0.0:
+                return None
+            result = context.expert().plan(path[left], path[right],
+                                           seed=query_seed(context.digest, path[left],
+                                                           path[right], salt=seed + k),
+                                           time_limit_s=remaining)
+            if result.status != ExpertStatus.SOLVED or len(result.path_m) < 2:
+                LOG.debug("repair of nodes %d..%d failed: %s", left, right, result.status)
+                return None
+            bridge = _pin_endpoints(result.path_m, path[left], path[right])
+            pieces.append(bridge[1:-1])
+            last = right
+        pieces.append(path[last:])
+        return np.concatenate(pieces, axis=0)
+
+    def _fallback(self, context: MapContext, start_m: np.ndarray, goal_m: np.ndarray,
+                  seed: int) -> PlanResult:
+        from lstm_planner_core.expert import ExpertStatus
+        result = context.expert().plan(start_m, goal_m, seed=seed,
+                                       time_limit_s=self.config.fallback_time_budget_s)
+        if result.status == ExpertStatus.SOLVED and len(result.path_m) >= 2:
+            path = _pin_endpoints(result.path_m, start_m, goal_m)
+            if self.config.shortcut:
+                path = self._shortcut(context, path)
+            return self._checked(context, path, PathSource.FALLBACK)
+        if result.status == ExpertStatus.TIMEOUT:
+            return PlanResult(PlanStatus.TIMEOUT,
+                              message="repair failed and the fallback plan found no path within "
+                                      f"{self.config.fallback_time_budget_s} s")
+        return PlanResult(PlanStatus.NO_VALID_PATH,
+                          message=f"repair failed and the fallback plan found no path "
+                                  f"({result.status.name})")
+
+    def _shortcut(self, context: MapContext, path: np.ndarray) -> np.ndarray:
+        """Greedy vertex pruning with exact checks: from each kept node, jump to the farthest
+        node it sees (one vectorised check per kept node). Deterministic; never adds a
+        collision, since only free segments are taken."""
+        if path.shape[0] <= 2:
+            return path
+        cells = context.occupancy.world_to_cell(path)
+        keep = [0]
+        i = 0
+        last = path.shape[0] - 1
+        while i < last:
+            candidates = np.arange(last, i + 1, -1)  # farthest first; i + 1 needs no check
+            if candidates.size:
+                free = ~segments_blocked(context.blocked,
+                                         np.repeat(cells[i:i + 1], candidates.size, axis=0),
+                                         cells[candidates])
+                i = int(candidates[np.argmax(free)]) if free.any() else i + 1
+            else:
+                i += 1
+            keep.append(i)
+        return path[keep]
+
+    @staticmethod
+    def _checked(context: MapContext, path: np.ndarray, source: PathSource) -> PlanResult:
+        """The last check: a SUCCESS path never touches a blocked cell."""
+        if path.shape[0] >= 2 and not polyline_blocked(
+                context.blocked, context.occupancy.world_to_cell(path)).any():
+            return PlanResult(PlanStatus.SUCCESS, path_m=path, source=source)
+        LOG.error("a %s path failed the final check; rejected", source.value)
+        return PlanResult(PlanStatus.NO_VALID_PATH,
+                          message=f"the {source.value} path failed the final collision check")
+
+
+def _pin_endpoints(path: Any, start_m: np.ndarray, goal_m: np.ndarray) -> np.ndarray:
+    """float64 ``[T, 2]`` path with the exact start first and goal last.
+
+    A first (last) node within 1e-9 m of the start (goal) is replaced by it; otherwise the start
+    (goal) is added. A malformed proposal becomes the straight line start -> goal with NaN in
+    between, which the check rejects.
+    """
+    try:
+        nodes = np.array(path, dtype=np.float64).reshape(-1, 2)
+    except (TypeError, ValueError):
+        nodes = np.full((1, 2), np.nan)
+    if nodes.shape[0] == 0:
+        nodes = np.full((1, 2), np.nan)
+    tol = 1e-9
+    if np.all(np.abs(nodes[0] - start_m) <= tol):
+        nodes[0] = start_m
+    else:
+        nodes = np.concatenate([start_m[None], nodes], axis=0)
+    if nodes.shape[0] >= 2 and np.all(np.abs(nodes[-1] - goal_m) <= tol):
+        nodes[-1] = goal_m
+    else:
+        nodes = np.concatenate([nodes, goal_m[None]], axis=0)
+    return nodes
+
+
+def _colliding_stretches(bad: np.ndarray, node_ok: np.ndarray) -> list[tuple[int, int]]:
+    """Node index pairs ``(left, right)`` bounding the colliding stretches of a path.
+
+    Args:
+        bad: bool ``[T - 1]``, segment ``i`` (node i -> i + 1) collides.
+        node_ok: bool ``[T]``, node is free (start and goal always true).
+
+    Returns:
+        Sorted, disjoint pairs: ``left`` is the last valid node before a run of colliding
+        segments and ``right`` the first valid node after it; runs separated only by invalid
+        nodes are merged.
+    """
+    stretches: list[tuple[int, int]] = []
+    i = 0
+    n_seg = bad.size
+    while i < n_seg:
+        if not bad[i]:
+            i += 1
+            continue
+        left = i
+        while not node_ok[left]:
+            left -= 1
+        right = i + 1
+        while right < n_seg and (bad[right] or not node_ok[right]):
+            right += 1
+        while not node_ok[right]:
+            right += 1
+        if stretches and left <= stretches[-1][1]:
+            left = stretches.pop()[0]
+        stretches.append((left, right))
+        i = right
+    return stretches
+
+
+def _with_time(result: PlanResult, planning_time_s: float) -> PlanResult:
+    return PlanResult(result.status, path_m=result.path_m, source=result.source,
+                      planning_time_s=float(planning_time_s), message=result.message)
