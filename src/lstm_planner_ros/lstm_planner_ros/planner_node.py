@@ -1,12 +1,305 @@
-"""Placeholder for the planner_node (the ROS issue fills it in)."""
+"""planner_node: a thin ROS 2 shell around the core's LearnedPlanner.
+
+Interface (names are relative, so they remap):
+    subscribes  map          nav_msgs/OccupancyGrid (reliable, transient_local, depth 1)
+                goal_pose    geometry_msgs/PoseStamped (RViz "2D Goal Pose"): plans on arrival
+                initialpose  geometry_msgs/PoseWithCovarianceStamped (RViz "2D Pose Estimate")
+    publishes   plan         nav_msgs/Path in the map's frame, stamped, only for valid paths
+    serves      plan_path    lstm_planner_msgs/srv/PlanPath
+    parameters  see lstm_planner_ros.parameters (installed config/planner.yaml lists them)
+
+The node converts messages (lstm_planner_ros.conversions), validates what the core cannot know
+about (frames, a missing map or start), calls ``LearnedPlanner.plan`` and converts the answer.
+Bad input is answered (an error code on the service, a warning log line on the topics) and the
+node keeps serving. The model is loaded once at start-up; without it the node does not start.
+"""
+
+from __future__ import annotations
 
 import sys
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import rclpy
+from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped
+from lstm_planner_core.occupancy_map import OccupancyMap
+from lstm_planner_core.planner import (LearnedPlanner, ModelLoadError, NetworkProposer,
+                                       PlannerConfig)
+from lstm_planner_core.planner_types import PlanResult, PlanStatus
+from lstm_planner_msgs.srv import PlanPath
+from nav_msgs.msg import OccupancyGrid, Path
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.exceptions import (InvalidParameterTypeException, InvalidParameterValueException,
+                              ParameterException)
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from lstm_planner_ros import conversions as conv
+from lstm_planner_ros.parameters import (PLANNER_PARAMETERS, PlannerNodeSettings,
+                                         default_values, planner_settings_from_values)
+
+NODE_NAME = "planner_node"
+
+# map_server latches the map: a late subscriber must still get the last one.
+MAP_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                     reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
+# RViz's tools and `ros2 topic pub` publish poses reliable + volatile.
+POSE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                      reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.VOLATILE)
+PLAN_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                      reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.VOLATILE)
 
 
-def main() -> int:
-    """Entry point."""
-    print("planner_node: not implemented yet", file=sys.stderr)
-    return 1
+class StartupError(RuntimeError):
+    """The node cannot start (invalid parameters, missing or corrupt model)."""
+
+
+@dataclass(frozen=True)
+class _Start:
+    """The latest start pose received on initialpose."""
+
+    xy: np.ndarray
+    frame_id: str
+
+
+class PlannerNode(Node):
+    """ROS 2 node serving a LearnedPlanner on topics and the plan_path service."""
+
+    def __init__(self, **node_kwargs: Any) -> None:
+        """Declare parameters, load the model, then open the topics and the service.
+
+        Raises:
+            StartupError: invalid parameter values, or the model cannot be loaded.
+        """
+        super().__init__(NODE_NAME, **node_kwargs)
+        try:
+            self._settings = self._declare_parameters()
+            self._planner = self._load_planner(self._settings)
+        except StartupError:
+            self.destroy_node()
+            raise
+        self._map: OccupancyMap | None = None
+        self._start: _Start | None = None
+        self.add_on_set_parameters_callback(self._validate_parameters)
+        self.add_post_set_parameters_callback(self._apply_parameters)
+        self._plan_pub = self.create_publisher(Path, "plan", PLAN_QOS)
+        self.create_subscription(OccupancyGrid, "map", self._on_map, MAP_QOS)
+        # initialpose before goal_pose: when both are pending, the start is taken first.
+        self.create_subscription(PoseWithCovarianceStamped, "initialpose", self._on_start,
+                                 POSE_QOS)
+        self.create_subscription(PoseStamped, "goal_pose", self._on_goal, POSE_QOS)
+        self.create_service(PlanPath, "plan_path", self._on_plan_path)
+        self.get_logger().info(
+            f"ready: model {self._settings.model_path}; waiting for a map on "
+            f"'{self.resolve_topic_name('map')}', goals on "
+            f"'{self.resolve_topic_name('goal_pose')}', requests on "
+            f"'{self.resolve_service_name('plan_path')}'")
+
+    # --- parameters ----------------------------------------------------------------------
+
+    def _declare_parameters(self) -> PlannerNodeSettings:
+        """Declare every parameter with its descriptor and validate the start-up values."""
+        defaults = default_values()
+        try:
+            for spec in PLANNER_PARAMETERS:
+                self.declare_parameter(spec.name, defaults[spec.name], spec.descriptor())
+        except (InvalidParameterTypeException, InvalidParameterValueException,
+                ParameterException) as exc:
+            raise StartupError(f"invalid parameter: {exc}") from exc
+        try:
+            return planner_settings_from_values(self._parameter_values())
+        except ValueError as exc:
+            raise StartupError(f"invalid parameter: {exc}") from exc
+
+    def _parameter_values(self, overrides: list[Parameter] | None = None) -> dict[str, Any]:
+        """Current values of the planner parameters, with ``overrides`` applied."""
+        values = {spec.name: self.get_parameter(spec.name).value for spec in PLANNER_PARAMETERS}
+        for param in overrides or []:
+            if param.name in values:
+                values[param.name] = param.value
+        return values
+
+    def _validate_parameters(self, params: list[Parameter]) -> SetParametersResult:
+        """Accept a parameter change only if the resulting settings are valid."""
+        try:
+            planner_settings_from_values(self._parameter_values(params),
+                                         base=self._settings.planner)
+        except (ValueError, TypeError) as exc:
+            self.get_logger().warning(f"parameter change rejected: {exc}")
+            return SetParametersResult(successful=False, reason=str(exc))
+        return SetParametersResult(successful=True)
+
+    def _apply_parameters(self, params: list[Parameter]) -> None:
+        """Rebuild the planner's configuration after an accepted change."""
+        del params
+        settings = planner_settings_from_values(self._parameter_values(),
+                                                base=self._settings.planner)
+        if settings.planner != self._settings.planner:
+            # Same loaded weights, new settings (the per-map caches start afresh).
+            proposer = NetworkProposer(self._planner.proposer.model, settings.planner)
+            self._planner = LearnedPlanner(proposer, settings.planner)
+        self._settings = settings
+        self.get_logger().info(f"parameters updated: {settings.planner}")
+
+    def _load_planner(self, settings: PlannerNodeSettings) -> LearnedPlanner:
+        """Load the model once."""
+        try:
+            planner = LearnedPlanner.from_model_dir(settings.model_path, settings.planner)
+        except ModelLoadError as exc:
+            raise StartupError(f"cannot load the model from '{settings.model_path}': {exc}. "
+                               "Set the model_path parameter to a model directory (holding "
+                               "model.pt), or rebuild to install the shipped model.") from exc
+        self.get_logger().info(f"loaded model {settings.model_path}")
+        return planner
+
+    @property
+    def config(self) -> PlannerConfig:
+        """The planner configuration in use."""
+        return self._settings.planner
+
+    # --- topics --------------------------------------------------------------------------
+
+    def _on_map(self, msg: OccupancyGrid) -> None:
+        """Keep the latest valid map; a bad one is logged and the previous map kept."""
+        try:
+            occupancy = conv.occupancy_map_from_msg(msg)
+        except conv.ConversionError as exc:
+            keep = "keeping the previous map" if self._map is not None else "no map yet"
+            self.get_logger().error(
+                f"map rejected [{conv.status_name(exc.code)}]: {exc}; {keep}")
+            return
+        self._map = occupancy
+        x0, x1, y0, y1 = occupancy.extent_m
+        self.get_logger().info(
+            f"map received: {occupancy.width_cells}x{occupancy.height_cells} cells at "
+            f"{occupancy.resolution_m:g} m, x [{x0:g}, {x1:g}] y [{y0:g}, {y1:g}] in frame "
+            f"'{occupancy.frame_id}'")
+
+    def _on_start(self, msg: PoseWithCovarianceStamped) -> None:
+        """Remember the start pose (checked against the map's frame when one is known)."""
+        try:
+            xy, frame = conv.xy_from_pose_stamped(msg)
+            if self._map is not None:
+                conv.check_frame(frame, self._map.frame_id, "start (initialpose)")
+        except conv.ConversionError as exc:
+            self.get_logger().warning(
+                f"start rejected [{conv.status_name(exc.code)}]: {exc}")
+            return
+        self._start = _Start(xy, frame)
+        self.get_logger().info(f"start set to ({xy[0]:.3f}, {xy[1]:.3f})")
+
+    def _on_goal(self, msg: PoseStamped) -> None:
+        """Plan from the current start to this goal and publish the path on success."""
+        occupancy = self._map
+        if occupancy is None:
+            self._log_goal_refused(PlanPath.Response.NO_MAP,
+                                   f"no map received on '{self.resolve_topic_name('map')}' "
+                                   "yet (publish one, latched)")
+            return
+        try:
+            goal_xy, goal_frame = conv.xy_from_pose_stamped(msg)
+            conv.check_frame(goal_frame, occupancy.frame_id, "goal (goal_pose)")
+            start_xy = self._current_start(occupancy)
+        except conv.ConversionError as exc:
+            self._log_goal_refused(exc.code, str(exc))
+            return
+        result = self._plan(occupancy, start_xy, goal_xy, None)
+        if not result.ok:
+            self._log_goal_refused(int(result.status), result.message)
+            return
+        self._plan_pub.publish(conv.path_to_msg(result.path_m, occupancy.frame_id,
+                                                self.get_clock().now().to_msg()))
+        self.get_logger().info(
+            f"plan published: {len(result.path_m)} poses from {result.source.value} in "
+            f"{1e3 * result.planning_time_s:.1f} ms")
+
+    def _current_start(self, occupancy: OccupancyMap) -> np.ndarray:
+        """The start for a topic goal: the latest initialpose, else the default start."""
+        if self._start is not None:
+            conv.check_frame(self._start.frame_id, occupancy.frame_id, "start (initialpose)")
+            return self._start.xy
+        if self._settings.default_start_xy is None:
+            raise conv.ConversionError(
+                f"no start yet: publish one on '{self.resolve_topic_name('initialpose')}' "
+                "(or set use_default_start)", PlanPath.Response.INVALID_INPUT)
+        return np.asarray(self._settings.default_start_xy, dtype=np.float64)
+
+    def _log_goal_refused(self, code: int, message: str) -> None:
+        """The one warning line a refused topic goal gets (there is no reply channel)."""
+        self.get_logger().warning(f"goal refused [{conv.status_name(code)}]: {message}")
+
+    # --- service -------------------------------------------------------------------------
+
+    def _on_plan_path(self, request: PlanPath.Request,
+                      response: PlanPath.Response) -> PlanPath.Response:
+        """Answer one PlanPath request; every failure is an error code, never an exception."""
+        stamp = self.get_clock().now().to_msg()
+        try:
+            occupancy = self._request_map(request.map)
+            conv.check_frame(request.start.header.frame_id, occupancy.frame_id, "start")
+            conv.check_frame(request.goal.header.frame_id, occupancy.frame_id, "goal")
+            start_xy = conv.xy_from_pose(request.start.pose)
+            goal_xy = conv.xy_from_pose(request.goal.pose)
+        except conv.ConversionError as exc:
+            frame = self._map.frame_id if self._map is not None else conv.DEFAULT_MAP_FRAME
+            self.get_logger().warning(
+                f"plan_path refused [{conv.status_name(exc.code)}]: {exc}")
+            return conv.error_response(exc.code, str(exc), frame, stamp, response)
+        # false forbids repair for this request; true leaves it to repair_enabled.
+        allow_repair = None if request.allow_repair else False
+        result = self._plan(occupancy, start_xy, goal_xy, allow_repair)
+        if not result.ok:
+            self.get_logger().warning(
+                f"plan_path failed [{conv.status_name(int(result.status))}]: {result.message}")
+        return conv.plan_result_to_response(result, occupancy.frame_id, stamp, response)
+
+    def _request_map(self, msg: OccupancyGrid) -> OccupancyMap:
+        """The map a request names: its own, or the latest received when it has none."""
+        if not conv.is_empty_map(msg):
+            return conv.occupancy_map_from_msg(msg)
+        if self._map is None:
+            raise conv.ConversionError(
+                f"the request has no map and none was received on "
+                f"'{self.resolve_topic_name('map')}' yet", PlanPath.Response.NO_MAP)
+        return self._map
+
+    # --- planning ------------------------------------------------------------------------
+
+    def _plan(self, occupancy: OccupancyMap, start_xy: np.ndarray, goal_xy: np.ndarray,
+              allow_repair: bool | None) -> PlanResult:
+        """Call the core planner; an unexpected exception becomes an UNKNOWN result."""
+        try:
+            return self._planner.plan(occupancy, start_xy, goal_xy, allow_repair=allow_repair)
+        except Exception as exc:  # noqa: BLE001 - bad input must never kill the node
+            self.get_logger().error(f"planner raised {type(exc).__name__}: {exc}")
+            return PlanResult(status=PlanStatus.UNKNOWN,
+                              message=f"planner error: {type(exc).__name__}: {exc}")
+
+
+def main(args: list[str] | None = None) -> int:
+    """Entry point (``ros2 run lstm_planner_ros planner_node``); returns the exit status."""
+    rclpy.init(args=args)
+    node: PlannerNode | None = None
+    status = 0
+    try:
+        node = PlannerNode()
+        rclpy.spin(node)
+    except StartupError as exc:
+        rclpy.logging.get_logger(NODE_NAME).fatal(f"not starting: {exc}")
+        status = 1
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return status
 
 
 if __name__ == "__main__":

@@ -1,0 +1,215 @@
+"""The planner node's ROS parameters: names, types, descriptors, and their typed config.
+
+Parameters are the edge of the node: :data:`PLANNER_PARAMETERS` says what exists (declared
+with descriptors, so ``ros2 param describe`` explains each), and
+:func:`planner_settings_from_values` turns a ``{name: value}`` dict into the frozen
+:class:`PlannerNodeSettings` (holding the core's :class:`PlannerConfig`), or raises
+:class:`ValueError` with the reason a value is rejected. The same function validates the
+start-up values and every later ``set_parameters``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any
+
+from lstm_planner_core.occupancy_map import BlockingConfig
+from lstm_planner_core.planner import PlannerConfig
+from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
+                                ParameterType)
+
+PACKAGE = "lstm_planner_ros"
+# Shipped models installed in share/lstm_planner_ros/models/, most general first.
+SHIPPED_MODEL_NAMES = ("general", "paper")
+
+
+@dataclass(frozen=True)
+class ParameterSpec:
+    """One declared parameter.
+
+    Attributes:
+        name: parameter name.
+        type: rcl_interfaces ParameterType constant.
+        description: what it means, with its unit.
+        read_only: only settable at start-up (needs a model reload).
+        float_range / int_range: (low, high), inclusive, shown by ``ros2 param describe``.
+        constraints: extra human-readable constraint text.
+    """
+
+    name: str
+    type: int
+    description: str
+    read_only: bool = False
+    float_range: tuple[float, float] | None = None
+    int_range: tuple[int, int] | None = None
+    constraints: str = ""
+
+    def descriptor(self) -> ParameterDescriptor:
+        """The ParameterDescriptor this parameter is declared with."""
+        desc = ParameterDescriptor(name=self.name, type=self.type,
+                                   description=self.description, read_only=self.read_only,
+                                   additional_constraints=self.constraints)
+        if self.float_range is not None:
+            desc.floating_point_range = [FloatingPointRange(
+                from_value=float(self.float_range[0]), to_value=float(self.float_range[1]),
+                step=0.0)]
+        if self.int_range is not None:
+            desc.integer_range = [IntegerRange(from_value=int(self.int_range[0]),
+                                               to_value=int(self.int_range[1]), step=1)]
+        return desc
+
+
+PLANNER_PARAMETERS: tuple[ParameterSpec, ...] = (
+    ParameterSpec("model_path", ParameterType.PARAMETER_STRING,
+                  "Model directory (holding model.pt) loaded once at start-up; empty means the "
+                  "shipped model installed in share/lstm_planner_ros/models/.", read_only=True),
+    ParameterSpec("device", ParameterType.PARAMETER_STRING,
+                  "Torch device for recall: cpu, cuda, cuda:N or auto.", read_only=True,
+                  constraints="one of cpu, cuda, cuda:N, auto"),
+    ParameterSpec("goal_tolerance", ParameterType.PARAMETER_DOUBLE,
+                  "Recall stops once a node is within this distance of the goal, which is then "
+                  "joined (metres).", float_range=(0.0, 100.0), constraints="> 0"),
+    ParameterSpec("max_recall_steps", ParameterType.PARAMETER_INTEGER,
+                  "Most nodes the network may recall before the query counts as not reached.",
+                  int_range=(1, 100_000)),
+    ParameterSpec("robot_radius", ParameterType.PARAMETER_DOUBLE,
+                  "Obstacles are inflated by this radius before checking paths (metres).",
+                  float_range=(0.0, 100.0)),
+    ParameterSpec("occupied_threshold", ParameterType.PARAMETER_INTEGER,
+                  "A map cell with occupancy >= this (0..100) is an obstacle.",
+                  int_range=(0, 100)),
+    ParameterSpec("unknown_is_obstacle", ParameterType.PARAMETER_BOOL,
+                  "Whether unknown (-1) map cells are obstacles."),
+    ParameterSpec("repair_enabled", ParameterType.PARAMETER_BOOL,
+                  "Repair colliding stretches of the network's path with OMPL (and fall back to "
+                  "a full OMPL plan); off returns NO_VALID_PATH instead."),
+    ParameterSpec("repair_time_budget", ParameterType.PARAMETER_DOUBLE,
+                  "Wall-time budget of repair plus fallback per query (seconds).",
+                  float_range=(0.0, 3600.0), constraints="> 0"),
+    ParameterSpec("use_default_start", ParameterType.PARAMETER_BOOL,
+                  "Use default_start as the start until a pose arrives on initialpose (so a "
+                  "goal alone yields a plan); off rejects goals before any initialpose."),
+    ParameterSpec("default_start", ParameterType.PARAMETER_DOUBLE_ARRAY,
+                  "[x, y] start in the map frame used until an initialpose arrives (metres).",
+                  constraints="two finite numbers"),
+)
+
+
+@dataclass(frozen=True)
+class PlannerNodeSettings:
+    """Everything the planner node is configured with, validated.
+
+    Attributes:
+        model_path: the model directory to load (resolved; never empty).
+        planner: the core planner's configuration.
+        default_start_xy: the start used before any initialpose, or None when disabled.
+    """
+
+    model_path: str
+    planner: PlannerConfig
+    default_start_xy: tuple[float, float] | None
+
+
+def share_dir() -> Path | None:
+    """This package's installed share directory, or None when ament_index does not know it."""
+    try:
+        from ament_index_python.packages import (PackageNotFoundError,
+                                                 get_package_share_directory)
+    except ImportError:
+        return None
+    try:
+        return Path(get_package_share_directory(PACKAGE))
+    except (PackageNotFoundError, OSError, ValueError):
+        return None
+
+
+def default_model_path() -> str:
+    """The shipped model installed in share/ (the first of SHIPPED_MODEL_NAMES that exists).
+
+    When none is installed, the path where the first would be (so the start-up error says
+    where it looked).
+    """
+    share = share_dir()
+    models = (share if share is not None else Path("share") / PACKAGE) / "models"
+    for name in SHIPPED_MODEL_NAMES:
+        if (models / name).is_dir():
+            return str(models / name)
+    return str(models / SHIPPED_MODEL_NAMES[-1])
+
+
+def default_values() -> dict[str, Any]:
+    """The declared default of every parameter (the core's PlannerConfig defaults)."""
+    core = PlannerConfig()
+    return {
+        "model_path": "",
+        "device": str(core.device),
+        "goal_tolerance": float(core.goal_tolerance_m),
+        "max_recall_steps": int(core.max_recall_steps),
+        "robot_radius": float(core.blocking.robot_radius_m),
+        "occupied_threshold": int(core.blocking.occupied_threshold),
+        "unknown_is_obstacle": bool(core.blocking.unknown_is_obstacle),
+        "repair_enabled": bool(core.repair),
+        "repair_time_budget": float(core.repair_time_budget_s),
+        "use_default_start": True,
+        "default_start": [-0.75, 0.75],
+    }
+
+
+def planner_settings_from_values(values: Mapping[str, Any],
+                                 base: PlannerConfig | None = None) -> PlannerNodeSettings:
+    """Validate parameter values and build the node's typed settings.
+
+    Ranges are checked here with the parameter's own name in the reason; the core's config
+    classes then check everything again (e.g. the device string).
+
+    Args:
+        values: every parameter of :data:`PLANNER_PARAMETERS` by name.
+        base: the PlannerConfig whose other fields are kept (defaults when None).
+
+    Raises:
+        ValueError: the reason the first invalid value is rejected.
+    """
+    goal_tolerance = _finite(values, "goal_tolerance")
+    if goal_tolerance <= 0.0:
+        raise ValueError(f"goal_tolerance must be > 0 m, got {goal_tolerance}")
+    budget = _finite(values, "repair_time_budget")
+    if budget <= 0.0:
+        raise ValueError(f"repair_time_budget must be > 0 s, got {budget}")
+    radius = _finite(values, "robot_radius")
+    if radius < 0.0:
+        raise ValueError(f"robot_radius must be >= 0 m, got {radius}")
+    steps = int(values["max_recall_steps"])
+    if steps < 1:
+        raise ValueError(f"max_recall_steps must be >= 1, got {steps}")
+    threshold = int(values["occupied_threshold"])
+    if not 0 <= threshold <= 100:
+        raise ValueError(f"occupied_threshold must be in 0..100, got {threshold}")
+    device = str(values["device"]).strip()
+    start = [float(v) for v in values["default_start"]]
+    if len(start) != 2 or not all(math.isfinite(v) for v in start):
+        raise ValueError(f"default_start must be two finite numbers [x, y], got {start}")
+    model_path = str(values["model_path"]).strip() or default_model_path()
+    try:
+        blocking = BlockingConfig(occupied_threshold=threshold,
+                                  unknown_is_obstacle=bool(values["unknown_is_obstacle"]),
+                                  robot_radius_m=radius)
+        planner = replace(base if base is not None else PlannerConfig(),
+                          goal_tolerance_m=goal_tolerance, max_recall_steps=steps,
+                          blocking=blocking, repair=bool(values["repair_enabled"]),
+                          repair_time_budget_s=budget, device=device)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(str(exc)) from exc
+    default_start = (start[0], start[1]) if bool(values["use_default_start"]) else None
+    return PlannerNodeSettings(model_path=model_path, planner=planner,
+                               default_start_xy=default_start)
+
+
+def _finite(values: Mapping[str, Any], name: str) -> float:
+    """values[name] as a finite float, else ValueError."""
+    value = float(values[name])
+    if not math.isfinite(value):
+        raise ValueError(f"{name} must be finite, got {value}")
+    return value
