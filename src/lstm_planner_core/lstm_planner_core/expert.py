@@ -1,0 +1,627 @@
+"""The expert planners (teachers): OMPL's RRT family with refinement, and a consistent
+shortest-route-with-clearance planner. This is the one module of the project that imports OMPL.
+
+Teachers (:class:`Teacher`):
+
+- ``rrt_paper``: OMPL RRT, then the paper's refinement: ``reduceVertices`` (vertex pruning),
+  ``partialShortcutPath`` (shortcut), ``reduceVertices`` again (drops the vertices the partial
+  shortcuts inserted) and ``smoothBSpline`` (``bspline_steps`` subdivisions).
+- ``rrt_connect``: OMPL RRT-Connect, then the same pruning and shortcuts (no B-spline); the
+  planner's repair and fallback, and a benchmark baseline.
+- ``rrt_star``: OMPL RRT* for a fixed budget (``rrt_star_iterations`` iterations, or a fixed
+  wall time when that is 0), path as found.
+- ``shortest_clearance``: no sampling. Dijkstra on the 8-connected grid graph of free cells,
+  where every step that comes within ``clearance_m`` of an obstacle costs
+  ``1 + clearance_penalty`` times its length (so the route keeps the margin wherever the map
+  allows it and only enters the margin where it must: next to a start or goal, or in a narrow
+  passage), then string pulling with the exact segment check (against the margin-inflated mask
+  on stretches outside the margin, against the true mask inside it). Near-identical queries get
+  nearly the same route; the result is independent of the seed.
+
+Validity: every SOLVED path is collision-free by the exact closed-square segment check of
+:mod:`lstm_planner_core.collision` on ``occupancy.blocked(blocking)``; it is checked at the end
+and reported as NO_SOLUTION otherwise. OMPL's motion checks use :class:`_ExactChecker`, a pure
+Python cell walk that is conservative with respect to that check (it also blocks cells within
+1e-6 cells of the segment), so OMPL never accepts a motion the final check rejects.
+
+Determinism: OMPL draws all its randomness from RNG instances that take their seeds, when they
+are constructed, from one process-wide seed generator (``ompl.util.RNG.setSeed``; calling it
+again later re-seeds that generator and only logs an error, which is silenced here). Every OMPL
+query therefore re-seeds that generator with a seed hashed from (seed, start, goal) and then
+builds a fresh state space, SimpleSetup, planner and path simplifier, under a process-wide lock,
+and the planners stop after a fixed number of iterations rather than a wall time. So the same
+(map, start, goal, seed, config) gives the bit-identical path whatever ran before in the
+process. The wall-clock ``time_limit_s`` is only a safety cap: a query it cuts short reports
+TIMEOUT (and which queries time out does depend on the machine's speed).
+"""
+
+from __future__ import annotations
+
+import enum
+import hashlib
+import math
+import threading
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy import ndimage, sparse
+from scipy.sparse import csgraph
+
+from lstm_planner_core.collision import points_blocked, polyline_blocked, segments_blocked
+from lstm_planner_core.occupancy_map import BlockingConfig, OccupancyMap
+
+import ompl.base as ob  # noqa: E402  (the one OMPL import of the project)
+import ompl.geometric as og  # noqa: E402
+import ompl.util as ou  # noqa: E402
+
+ou.setLogLevel(ou.LogLevel.LOG_WARN)
+
+# OMPL's seed generator is process-wide: queries that seed it and build planners are serialised.
+_OMPL_LOCK = threading.Lock()
+# Cells within this distance (cell units) of a segment count as touched by the OMPL-side check.
+_CHECK_TOLERANCE_CELL = 1e-6
+_EMPTY_PATH = np.zeros((0, 2), dtype=np.float64)
+
+
+class Teacher(str, enum.Enum):
+    """Which expert produces the paths."""
+
+    RRT_PAPER = "rrt_paper"
+    RRT_CONNECT = "rrt_connect"
+    RRT_STAR = "rrt_star"
+    SHORTEST_CLEARANCE = "shortest_clearance"
+
+
+class ExpertStatus(enum.Enum):
+    """Outcome of one expert query."""
+
+    SOLVED = "solved"
+    NO_SOLUTION = "no_solution"
+    INVALID_START = "invalid_start"
+    INVALID_GOAL = "invalid_goal"
+    TIMEOUT = "timeout"
+
+
+@dataclass(frozen=True)
+class ExpertConfig:
+    """Settings of an expert planner.
+
+    Attributes:
+        teacher: which planner (see the module docstring).
+        time_limit_s: wall-clock safety cap per query (s, > 0); hitting it gives TIMEOUT.
+        clearance_m: margin kept from obstacles (m, >= 0). ``shortest_clearance`` keeps it
+            softly (see ``clearance_penalty``); the OMPL teachers plan on the mask inflated by
+            it, and drop it for a query whose start or goal lies inside it or that it
+            disconnects.
+        clearance_penalty: extra cost factor of route length inside the margin
+            (``shortest_clearance`` only, >= 0).
+        max_iterations: iteration budget of RRT and RRT-Connect per query (> 0); running out of
+            it gives NO_SOLUTION, independent of machine speed.
+        rrt_star_iterations: iterations RRT* runs for (>= 0); 0 runs it for ``time_limit_s``
+            of wall time instead (not reproducible).
+        planner_range_m: longest tree edge (m, >= 0); 0 uses OMPL's default (a fifth of the
+            map's diagonal).
+        goal_bias: probability of sampling the goal (RRT and RRT*, in [0, 1]).
+        bspline_steps: ``smoothBSpline`` subdivision steps of ``rrt_paper`` (>= 0).
+    """
+
+    teacher: Teacher = Teacher.RRT_PAPER
+    time_limit_s: float = 1.0
+    clearance_m: float = 0.0
+    clearance_penalty: float = 10.0
+    max_iterations: int = 20_000
+    rrt_star_iterations: int = 1_500
+    planner_range_m: float = 0.0
+    goal_bias: float = 0.05
+    bspline_steps: int = 3
+
+    def __post_init__(self) -> None:
+        try:
+            object.__setattr__(self, "teacher", Teacher(self.teacher))
+        except ValueError:
+            names = ", ".join(t.value for t in Teacher)
+            raise ValueError(f"unknown teacher {self.teacher!r} (expected one of {names})")
+        _require(math.isfinite(self.time_limit_s) and self.time_limit_s > 0.0,
+                 f"time_limit_s must be finite and > 0, got {self.time_limit_s}")
+        _require(math.isfinite(self.clearance_m) and self.clearance_m >= 0.0,
+                 f"clearance_m must be finite and >= 0, got {self.clearance_m}")
+        _require(math.isfinite(self.clearance_penalty) and self.clearance_penalty >= 0.0,
+                 f"clearance_penalty must be finite and >= 0, got {self.clearance_penalty}")
+        _require(self.max_iterations > 0,
+                 f"max_iterations must be > 0, got {self.max_iterations}")
+        _require(self.rrt_star_iterations >= 0,
+                 f"rrt_star_iterations must be >= 0, got {self.rrt_star_iterations}")
+        _require(math.isfinite(self.planner_range_m) and self.planner_range_m >= 0.0,
+                 f"planner_range_m must be finite and >= 0, got {self.planner_range_m}")
+        _require(0.0 <= self.goal_bias <= 1.0,
+                 f"goal_bias must be in [0, 1], got {self.goal_bias}")
+        _require(0 <= self.bspline_steps <= 10,
+                 f"bspline_steps must be in 0..10, got {self.bspline_steps}")
+
+
+def default_clearance_m(teacher: Teacher | str) -> float:
+    """The clearance margin the CLI uses by default: 0.06 m for ``shortest_clearance``
+    (3 cells of the paper's maps), 0 for the OMPL teachers (paper-faithful)."""
+    return 0.06 if Teacher(teacher) == Teacher.SHORTEST_CLEARANCE else 0.0
+
+
+@dataclass(frozen=True)
+class ExpertResult:
+    """The answer of one expert query.
+
+    Attributes:
+        status: SOLVED or why not.
+        path_m: float64 ``[T, 2]`` world points (m), start first and goal last; ``[0, 2]``
+            unless SOLVED.
+        time_s: wall time the query took (s).
+        message: a human-readable reason when not SOLVED ("" otherwise).
+    """
+
+    status: ExpertStatus
+    path_m: np.ndarray = field(default_factory=lambda: _EMPTY_PATH.copy())
+    time_s: float = 0.0
+    message: str = ""
+
+    @property
+    def ok(self) -> bool:
+        """Whether a path was found."""
+        return self.status == ExpertStatus.SOLVED
+
+
+def _require(condition: bool, message: str) -> None:
+    if not condition:
+        raise ValueError(message)
+
+
+class _ExactChecker:
+    """Pure-Python segment and point checks against a blocked mask, for OMPL's callbacks.
+
+    Conservative with respect to :func:`collision.segments_blocked`: a segment is blocked when
+    any cell it touches (closed squares) or any cell within ``_CHECK_TOLERANCE_CELL`` of it is
+    blocked or outside the grid. It walks the cells the segment crosses (Amanatides-Woo) and,
+    at every crossing that passes within the tolerance of a grid corner, checks the four cells
+    around that corner. A segment whose midpoint has more clearance than its half length is
+    accepted in O(1) from a precomputed clearance table. Everything is on flat Python lists
+    (no numpy per call: the callbacks are called thousands of times per query).
+    """
+
+    def __init__(self, blocked: np.ndarray, resolution_m: float,
+                 origin_xy_m: tuple[float, float]) -> None:
+        rows, cols = blocked.shape
+        self.cols = cols
+        self.rows = rows
+        self.res = float(resolution_m)
+        self.ox = float(origin_xy_m[0])
+        self.oy = float(origin_xy_m[1])
+        # Cells padded by one blocked ring, so that outside counts as blocked without bounds
+        # checks: cell (c, r) is entry (r + 1) * (cols + 2) + (c + 1).
+        padded = np.ones((rows + 2, cols + 2), dtype=bool)
+        padded[1:-1, 1:-1] = blocked
+        self.stride = cols + 2
+        self.cell = padded.ravel().tolist()
+        # Corner (i, j) (i in 0..cols, j in 0..rows) is blocked when any of its 4 cells is.
+        corner = padded[:-1, :-1] | padded[:-1, 1:] | padded[1:, :-1] | padded[1:, 1:]
+        self.corner_stride = cols + 1
+        self.corner = corner.ravel().tolist()
+        # Lower bound (cells) on the distance from any point of a cell to any blocked square:
+        # centre distance to the nearest blocked centre minus sqrt(2).
+        centre_dist = ndimage.distance_transform_edt(~padded)
+        self.clear = np.maximum(centre_dist - math.sqrt(2.0) - 1e-6, 0.0).ravel().tolist()
+
+    def point_blocked(self, cx: float, cy: float) -> bool:
+        """Whether a cell within the tolerance of the point (cell coords) is blocked."""
+        tol = _CHECK_TOLERANCE_CELL
+        if not (0.0 <= cx <= self.cols and 0.0 <= cy <= self.rows):
+            return True
+        fx, fy = math.floor(cx), math.floor(cy)
+        if tol < cx - fx < 1.0 - tol and tol < cy - fy < 1.0 - tol:  # the common case
+            return self.cell[(fy + 1) * self.stride + fx + 1]
+        stride, cell = self.stride, self.cell
+        for iy in range(math.floor(cy - tol), math.floor(cy + tol) + 1):
+            for ix in range(math.floor(cx - tol), math.floor(cx + tol) + 1):
+                if cell[(iy + 1) * stride + ix + 1]:
+                    return True
+        return False
+
+    def state_valid(self, state: ob.State) -> bool:
+        """OMPL state validity callback (must return a Python bool)."""
+        return not self.point_blocked((state[0] - self.ox) / self.res,
+                                      (state[1] - self.oy) / self.res)
+
+    def motion_valid(self, s1: ob.State, s2: ob.State) -> bool:
+        """OMPL motion validity: the segment between two states is free."""
+        ox, oy, res = self.ox, self.oy, self.res
+        return not self.segment_blocked((s1[0] - ox) / res, (s1[1] - oy) / res,
+                                        (s2[0] - ox) / res, (s2[1] - oy) / res)
+
+    def segment_blocked(self, x0: float, y0: float, x1: float, y1: float) -> bool:
+        """Whether the segment (cell coords) comes within the tolerance of a blocked cell."""
+        # The end first: most rejected RRT extensions end inside an obstacle.
+        if self.point_blocked(x1, y1) or self.point_blocked(x0, y0):
+            return True
+        dx, dy = x1 - x0, y1 - y0
+        mx, my = 0.5 * (x0 + x1), 0.5 * (y0 + y1)
+        half = 0.5 * math.sqrt(dx * dx + dy * dy)
+        stride = self.stride
+        if half < self.clear[(int(my) + 1) * stride + int(mx) + 1]:
+            return False
+        tol = _CHECK_TOLERANCE_CELL
+        cell, corner, cstride = self.cell, self.corner, self.corner_stride
+        ix, iy = math.floor(x0), math.floor(y0)
+        inf = math.inf
+        if dx > 0.0:
+            step_x, t_dx, t_x = 1, 1.0 / dx, (ix + 1 - x0) / dx
+        elif dx < 0.0:
+            step_x, t_dx, t_x = -1, -1.0 / dx, (ix - x0) / dx
+        else:
+            step_x, t_dx, t_x = 0, inf, inf
+        if dy > 0.0:
+            step_y, t_dy, t_y = 1, 1.0 / dy, (iy + 1 - y0) / dy
+        elif dy < 0.0:
+            step_y, t_dy, t_y = -1, -1.0 / dy, (iy - y0) / dy
+        else:
+            step_y, t_dy, t_y = 0, inf, inf
+        while True:
+            if t_x <= t_y:
+                if t_x > 1.0:
+                    return False
+                # Crossing the vertical line at x = ix (+1 when moving right).
+                line_x = ix + 1 if step_x > 0 else ix
+                y = y0 + t_x * dy
+                ry = round(y)
+                if abs(y - ry) <= tol and corner[ry * cstride + line_x]:
+                    return True
+                ix += step_x
+                t_x += t_dx
+            else:
+                if t_y > 1.0:
+                    return False
+                line_y = iy + 1 if step_y > 0 else iy
+                x = x0 + t_y * dx
+                rx = round(x)
+                if abs(x - rx) <= tol and corner[line_y * cstride + rx]:
+                    return True
+                iy += step_y
+                t_y += t_dy
+            if cell[(iy + 1) * stride + ix + 1]:
+                return True
+
+
+class _PythonMotionValidator(ob.MotionValidator):
+    """OMPL motion validator that delegates to :meth:`_ExactChecker.motion_valid`."""
+
+    def __init__(self, si: ob.SpaceInformation, checker: _ExactChecker) -> None:
+        super().__init__(si)
+        self._motion_valid = checker.motion_valid
+
+    def checkMotion(self, s1: ob.State, s2: ob.State) -> bool:  # noqa: N802 (OMPL's name)
+        return self._motion_valid(s1, s2)
+
+
+class _IterationBudget:
+    """Planner termination condition: stop after ``iterations`` checks or at a wall deadline.
+
+    OMPL's planners evaluate their termination condition once per iteration, so the iteration
+    count makes the stop point independent of machine speed.
+    """
+
+    def __init__(self, iterations: int, deadline: float) -> None:
+        self.left = iterations
+        self.deadline = deadline
+        self.timed_out = False
+
+    def __call__(self) -> bool:
+        self.left -= 1
+        if self.left < 0:
+            return True
+        if time.perf_counter() > self.deadline:
+            self.timed_out = True
+            return True
+        return False
+
+
+@dataclass(frozen=True)
+class _MaskContext:
+    """A planning mask and what the planners precompute on it."""
+
+    blocked: np.ndarray
+    labels: np.ndarray
+    checker: _ExactChecker
+
+
+def _query_seed(seed: int, start_m: np.ndarray, goal_m: np.ndarray) -> int:
+    """A non-zero 32-bit OMPL seed hashed from the seed and the query's endpoints."""
+    digest = hashlib.blake2b(str(int(seed)).encode() + start_m.tobytes() + goal_m.tobytes(),
+                             digest_size=4).digest()
+    return int.from_bytes(digest, "little") or 1
+
+
+def _seed_ompl(seed: int) -> None:
+    """Re-seed OMPL's process-wide seed generator, silencing its 'already started' error."""
+    level = ou.getLogLevel()
+    ou.setLogLevel(ou.LogLevel.LOG_NONE)
+    try:
+        ou.RNG.setSeed(seed)
+    finally:
+        ou.setLogLevel(level)
+
+
+class ExpertPlanner:
+    """An expert planner bound to one map; ``plan`` answers start/goal queries on it.
+
+    Precomputation (masks, tables, the grid graph) happens once per planner; build one per map
+    and reuse it.
+    """
+
+    def __init__(self, occupancy: OccupancyMap, blocking: BlockingConfig = BlockingConfig(),
+                 config: ExpertConfig = ExpertConfig()) -> None:
+        self.occupancy = occupancy
+        self.blocking = blocking
+        self.config = config
+        self._true = self._context(occupancy.blocked(blocking))
+        if config.clearance_m > 0.0:
+            margin = BlockingConfig(blocking.occupied_threshold, blocking.unknown_is_obstacle,
+                                    blocking.robot_radius_m + config.clearance_m)
+            self._margin = self._context(occupancy.blocked(margin))
+        else:
+            self._margin = self._true
+        self._graph: sparse.csr_matrix | None = None
+
+    def _context(self, blocked: np.ndarray) -> _MaskContext:
+        labels, _ = ndimage.label(~blocked)  # 4-connectivity: exact for closed squares
+        return _MaskContext(blocked, labels, _ExactChecker(blocked, self.occupancy.resolution_m,
+                                                           self.occupancy.origin_xy_m))
+
+    # ------------------------------------------------------------------ queries
+
+    def plan(self, start_m: np.ndarray, goal_m: np.ndarray, seed: int,
+             time_limit_s: float | None = None) -> ExpertResult:
+        """Plan from ``start_m`` to ``goal_m`` (world metres, shape [2]).
+
+        Args:
+            start_m, goal_m: float ``[2]`` world points (m).
+            seed: seeds the sampling (with the endpoints); the same query and seed give the
+                bit-identical path.
+            time_limit_s: wall-clock cap (s) for this query; default ``config.time_limit_s``.
+
+        Returns:
+            An :class:`ExpertResult`; SOLVED paths are collision-free by the exact check.
+        """
+        t0 = time.perf_counter()
+        limit = self.config.time_limit_s if time_limit_s is None else float(time_limit_s)
+        start = np.asarray(start_m, dtype=np.float64).reshape(-1)
+        goal = np.asarray(goal_m, dtype=np.float64).reshape(-1)
+        if start.shape != (2,) or goal.shape != (2,):
+            raise ValueError(f"start and goal must be 2-D points, got shapes "
+                             f"{np.shape(start_m)} and {np.shape(goal_m)}")
+        endpoints = points_blocked(self._true.blocked,
+                                   self.occupancy.world_to_cell(np.stack([start, goal])))
+        if endpoints[0]:
+            return self._failure(ExpertStatus.INVALID_START, t0,
+                                 f"start {start.tolist()} is outside the map or blocked")
+        if endpoints[1]:
+            return self._failure(ExpertStatus.INVALID_GOAL, t0,
+                                 f"goal {goal.tolist()} is outside the map or blocked")
+        if not limit > 0.0:
+            return self._failure(ExpertStatus.TIMEOUT, t0, "no time left for the query")
+        context = self._choose_mask(start, goal)
+        if context is None:
+            return self._failure(ExpertStatus.NO_SOLUTION, t0,
+                                 "start and goal lie in different free regions of the map")
+        if self.config.teacher == Teacher.SHORTEST_CLEARANCE:
+            path, status, message = self._plan_grid(start, goal)
+        else:
+            path, status, message = self._plan_ompl(context, start, goal, seed, t0 + limit)
+        if status != ExpertStatus.SOLVED:
+            return self._failure(status, t0, message)
+        if polyline_blocked(self._true.blocked, self.occupancy.world_to_cell(path)).any():
+            return self._failure(ExpertStatus.NO_SOLUTION, t0,
+                                 "the planner's path failed the exact collision check")
+        return ExpertResult(ExpertStatus.SOLVED, path, time.perf_counter() - t0)
+
+    @staticmethod
+    def _failure(status: ExpertStatus, t0: float, message: str) -> ExpertResult:
+        return ExpertResult(status, _EMPTY_PATH.copy(), time.perf_counter() - t0, message)
+
+    def _cell_label(self, context: _MaskContext, point_m: np.ndarray) -> int:
+        c = np.floor(self.occupancy.world_to_cell(point_m)).astype(np.intp)
+        col = min(max(int(c[0]), 0), self.occupancy.width_cells - 1)
+        row = min(max(int(c[1]), 0), self.occupancy.height_cells - 1)
+        return int(context.labels[row, col])
+
+    def _connected(self, context: _MaskContext, start: np.ndarray, goal: np.ndarray) -> bool:
+        a = self._cell_label(context, start)
+        return a != 0 and a == self._cell_label(context, goal)
+
+    def _choose_mask(self, start: np.ndarray, goal: np.ndarray) -> _MaskContext | None:
+        """The margin mask when the query is solvable on it, else the true mask, else None."""
+        if self._margin is not self._true:
+            cells = self.occupancy.world_to_cell(np.stack([start, goal]))
+            inside = points_blocked(self._margin.blocked, cells).any()
+            if not inside and self._connected(self._margin, start, goal):
+                return self._margin
+        return self._true if self._connected(self._true, start, goal) else None
+
+    # ------------------------------------------------------------------ OMPL teachers
+
+    def _plan_ompl(self, context: _MaskContext, start: np.ndarray, goal: np.ndarray, seed: int,
+                   deadline: float) -> tuple[np.ndarray, ExpertStatus, str]:
+        cfg = self.config
+        x_min, x_max, y_min, y_max = self.occupancy.extent_m
+        with _OMPL_LOCK:
+            _seed_ompl(_query_seed(seed, start, goal))
+            space = ob.RealVectorStateSpace(2)
+            bounds = ob.RealVectorBounds(2)
+            bounds.setLow(0, x_min)
+            bounds.setHigh(0, x_max)
+            bounds.setLow(1, y_min)
+            bounds.setHigh(1, y_max)
+            space.setBounds(bounds)
+            setup = og.SimpleSetup(space)
+            si = setup.getSpaceInformation()
+            setup.setStateValidityChecker(context.checker.state_valid)
+            validator = _PythonMotionValidator(si, context.checker)
+            si.setMotionValidator(validator)
+            start_state, goal_state = space.allocState(), space.allocState()
+            start_state[0], start_state[1] = float(start[0]), float(start[1])
+            goal_state[0], goal_state[1] = float(goal[0]), float(goal[1])
+            setup.setStartAndGoalStates(start_state, goal_state, 1e-9)
+            planner = self._make_planner(si)
+            setup.setPlanner(planner)
+            if cfg.teacher == Teacher.RRT_STAR and cfg.rrt_star_iterations == 0:
+                budget = None
+                status = setup.solve(max(deadline - time.perf_counter(), 1e-3))
+            else:
+                iterations = (cfg.rrt_star_iterations if cfg.teacher == Teacher.RRT_STAR
+                              else cfg.max_iterations)
+                budget = _IterationBudget(iterations, deadline)
+                status = setup.solve(ob.PlannerTerminationCondition(budget))
+            exact = (status.getStatus() == ob.PlannerStatus.EXACT_SOLUTION
+                     and setup.haveExactSolutionPath())
+            if budget is not None and budget.timed_out and (
+                    cfg.teacher == Teacher.RRT_STAR or not exact):
+                return _EMPTY_PATH, ExpertStatus.TIMEOUT, "the wall-clock cap ran out"
+            if not exact:
+                return (_EMPTY_PATH, ExpertStatus.NO_SOLUTION,
+                        f"no exact solution ({status.asString()})")
+            path = setup.getSolutionPath()
+            self._refine(setup.getPathSimplifier(), path)
+            points = np.array([(path.getState(i)[0], path.getState(i)[1])
+                               for i in range(path.getStateCount())], dtype=np.float64)
+            del validator
+        return _pin_endpoints(points, start, goal), ExpertStatus.SOLVED, ""
+
+    def _make_planner(self, si: ob.SpaceInformation) -> ob.Planner:
+        cfg = self.config
+        if cfg.teacher == Teacher.RRT_CONNECT:
+            planner = og.RRTConnect(si)
+        else:
+            planner = og.RRTstar(si) if cfg.teacher == Teacher.RRT_STAR else og.RRT(si)
+            planner.setGoalBias(cfg.goal_bias)
+        if cfg.planner_range_m > 0.0:
+            planner.setRange(cfg.planner_range_m)
+        return planner
+
+    def _refine(self, simplifier: og.PathSimplifier, path: og.PathGeometric) -> None:
+        """The teacher's refinement: pruning and shortcuts, and the paper's B-spline."""
+        teacher = self.config.teacher
+        if teacher in (Teacher.RRT_PAPER, Teacher.RRT_CONNECT):
+            simplifier.reduceVertices(path)
+            simplifier.partialShortcutPath(path)
+            # Partial shortcuts insert vertices; a second pruning pass removes the redundant
+            # ones (measured on the paper maps: the modal node count then holds ~39% of the
+            # paths instead of ~21%, so the mode filter keeps nearly twice as many).
+            simplifier.reduceVertices(path)
+        if teacher == Teacher.RRT_PAPER and self.config.bspline_steps > 0:
+            simplifier.smoothBSpline(path, self.config.bspline_steps)
+
+    # ------------------------------------------------------------------ grid teacher
+
+    def _grid_graph(self) -> sparse.csr_matrix:
+        """The 8-connected graph of free cells, weighted by length and margin penalty.
+
+        An axis step joins two free cells; a diagonal step (through the shared corner) needs
+        all four cells of its 2x2 block free, so every edge is exactly collision-free.
+        """
+        if self._graph is not None:
+            return self._graph
+        blocked = self._true.blocked
+        zone = self._margin.blocked & ~blocked
+        rows, cols = blocked.shape
+        index = np.arange(rows * cols).reshape(rows, cols)
+        free = ~blocked
+        penalty = self.config.clearance_penalty
+        heads, tails, weights = [], [], []
+        # (row slice a, row slice b, col slice a, col slice b, length) per step direction.
+        for dr, dc, length in ((0, 1, 1.0), (1, 0, 1.0), (1, 1, math.sqrt(2.0)),
+                               (1, -1, math.sqrt(2.0))):
+            ra = slice(0, rows - dr)
+            rb = slice(dr, rows)
+            ca = slice(max(0, -dc), cols - max(0, dc))
+            cb = slice(max(0, dc), cols - max(0, -dc))
+            ok = free[ra, ca] & free[rb, cb]
+            touched_zone = zone[ra, ca] | zone[rb, cb]
+            if dr and dc:  # diagonal: the other two cells of the 2x2 block
+                ok &= free[ra, cb] & free[rb, ca]
+                touched_zone |= zone[ra, cb] | zone[rb, ca]
+            heads.append(index[ra, ca][ok])
+            tails.append(index[rb, cb][ok])
+            weights.append(length * (1.0 + penalty * touched_zone[ok]))
+        n = rows * cols
+        graph = sparse.coo_matrix((np.concatenate(weights),
+                                   (np.concatenate(heads), np.concatenate(tails))),
+                                  shape=(n, n)).tocsr()
+        self._graph = graph
+        return graph
+
+    def _plan_grid(self, start: np.ndarray, goal: np.ndarray
+                   ) -> tuple[np.ndarray, ExpertStatus, str]:
+        occ = self.occupancy
+        cols = occ.width_cells
+        cells = np.floor(occ.world_to_cell(np.stack([start, goal]))).astype(np.intp)
+        cells[:, 0] = np.clip(cells[:, 0], 0, cols - 1)
+        cells[:, 1] = np.clip(cells[:, 1], 0, occ.height_cells - 1)
+        source = int(cells[0, 1] * cols + cells[0, 0])
+        target = int(cells[1, 1] * cols + cells[1, 0])
+        _, pred = csgraph.dijkstra(self._grid_graph(), directed=False, indices=source,
+                                   return_predecessors=True)
+        if target != source and pred[target] < 0:
+            return _EMPTY_PATH, ExpertStatus.NO_SOLUTION, "no route on the grid graph"
+        chain = [target]
+        while chain[-1] != source:
+            chain.append(int(pred[chain[-1]]))
+        chain.reverse()
+        idx = np.asarray(chain, dtype=np.intp)
+        centres = occ.cell_to_world(np.stack([idx % cols, idx // cols], axis=1) + 0.5)
+        points = np.concatenate([start[None], centres, goal[None]], axis=0)
+        return self._string_pull(points), ExpertStatus.SOLVED, ""
+
+    def _string_pull(self, points_m: np.ndarray) -> np.ndarray:
+        """Greedy string pulling of a free polyline ``[T, 2]`` (m).
+
+        The polyline is split into runs of segments inside / outside the clearance margin;
+        each run is pulled on its own (outside runs against the margin mask, inside runs
+        against the true mask), so pulling never drags the route into the margin.
+        """
+        cells = self.occupancy.world_to_cell(points_m)
+        in_zone = polyline_blocked(self._margin.blocked, cells)
+        out: list[np.ndarray] = [points_m[:1]]
+        start = 0
+        n_seg = len(in_zone)
+        while start < n_seg:
+            stop = start
+            while stop + 1 < n_seg and in_zone[stop + 1] == in_zone[start]:
+                stop += 1
+            mask = self._true.blocked if in_zone[start] else self._margin.blocked
+            run = _pull_run(mask, cells[start:stop + 2])
+            out.append(points_m[start:stop + 2][run[1:]])
+            start = stop + 1
+        return np.concatenate(out, axis=0)
+
+
+def _pull_run(blocked: np.ndarray, cells: np.ndarray) -> np.ndarray:
+    """Indices of the vertices greedy string pulling keeps of a free polyline ``[T, 2]``
+    (cell coords): from each kept vertex, jump to the farthest vertex in straight view."""
+    keep = [0]
+    i = 0
+    last = len(cells) - 1
+    while i < last:
+        ahead = np.arange(i + 1, last + 1)
+        hit = segments_blocked(blocked, np.broadcast_to(cells[i], (len(ahead), 2)),
+                               cells[ahead])
+        visible = np.flatnonzero(~hit)
+        j = int(ahead[visible[-1]]) if visible.size else i + 1
+        keep.append(j)
+        i = j
+    return np.asarray(keep, dtype=np.intp)
+
+
+def _pin_endpoints(points_m: np.ndarray, start: np.ndarray, goal: np.ndarray) -> np.ndarray:
+    """The path with its first and last points exactly ``start`` and ``goal``."""
+    path = np.array(points_m, dtype=np.float64, copy=True)
+    if len(path) == 0 or not np.array_equal(path[0], start):
+        path = np.concatenate([start[None], path], axis=0)
+    if not np.array_equal(path[-1], goal):
+        path = np.concatenate([path, goal[None]], axis=0)
+    return path
