@@ -45,6 +45,9 @@ def room_map() -> OccupancyMap:
 
 
 ROOM_INSIDE = np.array([0.5, 0.5])
+# Two nodes inside the closed room: the free segment between them makes the stretches into and
+# out of the room separate, and neither can be repaired.
+ROOM_VISIT = np.array([[0.46, 0.5], [0.54, 0.5]])
 
 
 class StraightLine:
@@ -59,15 +62,15 @@ class StraightLine:
         return [np.stack([s, 0.5 * (s + g), g]) for s, g in zip(starts_m, goals_m)]
 
 
-class ViaPoint:
-    """Proposes start -> a fixed via point -> goal."""
+class ViaPoints:
+    """Proposes start -> fixed via points [K, 2] -> goal."""
 
     def __init__(self, via_m: np.ndarray) -> None:
-        self.via = np.asarray(via_m, dtype=np.float64)
+        self.via = np.asarray(via_m, dtype=np.float64).reshape(-1, 2)
 
     def propose(self, context: MapContext, starts_m: np.ndarray,
                 goals_m: np.ndarray) -> list[np.ndarray]:
-        return [np.stack([s, self.via, g]) for s, g in zip(starts_m, goals_m)]
+        return [np.concatenate([s[None], self.via, g[None]]) for s, g in zip(starts_m, goals_m)]
 
 
 class Garbage:
@@ -184,3 +187,181 @@ def test_map_context_is_cached_by_content() -> None:
     assert planner.map_context(wall_map()) is ctx  # same content, another object
     assert planner.map_context(room_map()) is not ctx
     assert ctx.image.shape == (100, 100) and np.array_equal(ctx.image, ctx.blocked)
+
+
+# ------------------------------------------------------------- the guarantee: repair, fallback
+
+
+def test_wall_the_network_never_saw_is_repaired() -> None:
+    occ = wall_map()
+    result = LearnedPlanner(StraightLine(), FAST).plan(occ, START, GOAL)
+    assert_valid(result, occ, START, GOAL)
+    assert result.source == PathSource.REPAIR
+    assert result.path_m[:, 1].max() >= 0.6  # it goes round the top of the wall
+
+
+def test_unrepairable_stretch_falls_back_to_a_full_plan() -> None:
+    occ = room_map()
+    result = LearnedPlanner(ViaPoints(ROOM_VISIT), FAST).plan(occ, START, GOAL)
+    assert_valid(result, occ, START, GOAL)
+    assert result.source == PathSource.FALLBACK
+
+
+def test_unreachable_goal_is_no_valid_path_and_timeout_when_out_of_time() -> None:
+    occ = room_map()
+    result = LearnedPlanner(StraightLine(), FAST).plan(occ, START, ROOM_INSIDE)
+    assert result.status == PlanStatus.NO_VALID_PATH and result.path_m.shape == (0, 2)
+    assert "region" in result.message or "no path" in result.message
+    starved = PlannerConfig(repair_time_budget_s=1e-9, fallback_time_budget_s=1e-9)
+    result = LearnedPlanner(StraightLine(), starved).plan(wall_map(), START, GOAL)
+    assert result.status == PlanStatus.TIMEOUT, result.message
+
+
+@pytest.mark.parametrize("repair", [True, False])
+def test_garbage_proposals_never_succeed_unchecked(repair: bool) -> None:
+    occ = wall_map()
+    starts = np.array([START, [-0.7, 0.8], [-0.5, -0.9], [0.3, 0.3]])
+    goals = np.array([GOAL, [0.7, 0.8], [0.8, -0.2], [0.5, -0.8]])
+    results = LearnedPlanner(Garbage(), FAST).plan_batch(occ, starts, goals,
+                                                         allow_repair=repair)
+    for start, goal, result in zip(starts, goals, results):
+        if repair:
+            assert_valid(result, occ, start, goal)
+            assert result.source == PathSource.REPAIR
+        else:
+            assert result.status == PlanStatus.NO_VALID_PATH
+
+
+def test_slam_like_map_with_unknown_cells_and_robot_radius() -> None:
+    rng = np.random.default_rng(7)
+    grid = np.zeros((200, 384), dtype=np.int8)
+    grid[:, :20] = -1                          # unexplored strip
+    grid[0:150, 180:190] = 100                 # a wall with a gap at the top
+    for _ in range(30):                        # clutter
+        r, c = rng.integers(0, 195), rng.integers(20, 380)
+        grid[r:r + 4, c:c + 4] = 100
+    occ = OccupancyMap(grid, 0.05, (-7.3, 2.15))
+    blocking = BlockingConfig(robot_radius_m=0.12)
+    config = PlannerConfig(blocking=blocking, repair_time_budget_s=1.0,
+                           fallback_time_budget_s=2.0)
+    start, goal = np.array([-5.0, 4.0]), np.array([10.0, 4.0])
+    planner = LearnedPlanner(StraightLine(), config)
+    result = planner.plan(occ, start, goal)
+    assert_valid(result, occ, start, goal, blocking)
+    assert result.source in (PathSource.REPAIR, PathSource.FALLBACK)
+    assert not path_is_free_m(occ, np.stack([start, goal]), blocking)
+    # Unknown cells are blocked by default: a start there is occupied.
+    assert planner.plan(occ, np.array([-7.0, 4.0]), goal).status == PlanStatus.START_OCCUPIED
+
+
+# --------------------------------------------------------------- determinism and batching
+
+
+def test_deterministic_with_repair_and_fallback() -> None:
+    occ_wall, occ_room = wall_map(), room_map()
+    first = LearnedPlanner(StraightLine(), FAST)
+    a1 = first.plan(occ_wall, START, GOAL)
+    b1 = LearnedPlanner(ViaPoints(ROOM_VISIT), FAST).plan(occ_room, START, GOAL)
+    # Other queries in between must not change anything (OMPL's seeding is process-wide).
+    first.plan(occ_wall, np.array([-0.5, -0.9]), np.array([0.8, -0.2]))
+    a2 = first.plan(occ_wall, START, GOAL)
+    a3 = LearnedPlanner(StraightLine(), FAST).plan(wall_map(), START, GOAL)  # fresh cache
+    b2 = LearnedPlanner(ViaPoints(ROOM_VISIT), FAST).plan(room_map(), START, GOAL)
+    assert a1.source == PathSource.REPAIR and b1.source == PathSource.FALLBACK
+    for x, y in ((a1, a2), (a1, a3), (b1, b2)):
+        assert x.status == y.status and x.source == y.source
+        assert np.array_equal(x.path_m, y.path_m)
+    # A different query gets its own seed.
+    other = first.plan(occ_wall, START + np.array([0.0, 0.01]), GOAL)
+    assert other.ok and not np.array_equal(other.path_m, a1.path_m)
+
+
+def test_batch_equals_single() -> None:
+    occ = wall_map()
+    starts = np.array([START, [-0.7, 0.8], [np.nan, 0.0], [0.0, -0.5], [-0.5, -0.9],
+                       [-1.2, 0.0]])
+    goals = np.array([GOAL, [0.7, 0.8], GOAL, GOAL, [0.8, -0.2], GOAL])
+    proposer = StraightLine()
+    planner = LearnedPlanner(proposer, FAST)
+    batch = planner.plan_batch(occ, starts, goals)
+    assert proposer.calls == [3]  # one network pass for the three valid queries
+    singles = [planner.plan(occ, s, g) for s, g in zip(starts, goals)]
+    assert [r.status for r in batch] == [PlanStatus.SUCCESS, PlanStatus.SUCCESS,
+                                         PlanStatus.INVALID_INPUT, PlanStatus.START_OCCUPIED,
+                                         PlanStatus.SUCCESS, PlanStatus.START_OUTSIDE_MAP]
+    for b, s in zip(batch, singles):
+        assert b.status == s.status and b.source == s.source
+        assert np.array_equal(b.path_m, s.path_m)
+        assert b.planning_time_s > 0.0
+    assert planner.plan_batch(occ, np.zeros((0, 2)), np.zeros((0, 2))) == []
+
+
+def test_colliding_stretches_are_bounded_by_the_nearest_valid_nodes() -> None:
+    from lstm_planner_core.planner import _colliding_stretches
+    bad = np.array([False, True, True, False, False, True, False])
+    node_ok = np.ones(8, dtype=bool)
+    assert _colliding_stretches(bad, node_ok) == [(1, 3), (5, 6)]
+    node_ok[4] = False  # an invalid node joins the neighbouring stretches
+    bad[3] = bad[4] = True
+    assert _colliding_stretches(bad, node_ok) == [(1, 6)]
+    assert _colliding_stretches(np.zeros(3, dtype=bool), np.ones(4, dtype=bool)) == []
+
+
+# ----------------------------------------------------------------- the real network stage
+
+
+@pytest.fixture(scope="module")
+def tiny_model_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """An untrained tiny CAE + LSTM saved as a model directory (seeded)."""
+    import torch
+
+    from lstm_planner_core.checkpoint import (MODEL_FILE, Provenance, cae_checkpoint_dict,
+                                              lstm_checkpoint_dict, save_checkpoint)
+    from lstm_planner_core.networks import CAE, CAEConfig, PathLSTM, PathLSTMConfig
+    torch.manual_seed(0)
+    cae = CAE(CAEConfig())
+    lstm = PathLSTM(PathLSTMConfig(code_hidden=16, path_hidden=16, hidden_size=24,
+                                   output_mode="residual", init_range=0.05))
+    out = tmp_path_factory.mktemp("model")
+    # Plain-str provenance: Provenance.now() stores torch.__version__ (a TorchVersion object),
+    # which torch.load(weights_only=True) rejects (reported to the checkpoint author).
+    prov = Provenance(command="test", versions={"torch": str(torch.__version__)})
+    save_checkpoint(lstm_checkpoint_dict(lstm, cae_checkpoint_dict(cae, provenance=prov),
+                                         provenance=prov), out / MODEL_FILE)
+    return out
+
+
+def test_model_dir_errors(tmp_path: Path, tiny_model_dir: Path) -> None:
+    with pytest.raises(ModelLoadError, match="not found"):
+        LearnedPlanner.from_model_dir(tmp_path / "nowhere", FAST)
+    with pytest.raises(ModelLoadError):
+        LearnedPlanner.from_model_dir(tmp_path, FAST)  # a directory without model.pt
+    corrupt = tmp_path / "corrupt"
+    corrupt.mkdir()
+    raw = (tiny_model_dir / "model.pt").read_bytes()
+    (corrupt / "model.pt").write_bytes(raw[: len(raw) // 2])
+    with pytest.raises(ModelLoadError, match="corrupt|readable"):
+        LearnedPlanner.from_model_dir(corrupt, FAST)
+
+
+def test_real_network_end_to_end(tiny_model_dir: Path) -> None:
+    occ = wall_map()
+    planner = LearnedPlanner.from_model_dir(tiny_model_dir, FAST)
+    starts = np.array([START, [-0.7, 0.8], [-0.5, -0.9], [0.3, 0.3], [-0.9, 0.9]])
+    goals = np.array([GOAL, [0.7, 0.8], [0.8, -0.2], [0.5, -0.8], [0.9, -0.9]])
+    batch = planner.plan_batch(occ, starts, goals)
+    for start, goal, result in zip(starts, goals, batch):
+        assert_valid(result, occ, start, goal)  # an untrained network, still always valid
+    for (start, goal), b in zip(zip(starts, goals), batch):
+        single = planner.plan(occ, start, goal)
+        assert single.status == b.status and single.source == b.source
+        assert np.array_equal(single.path_m, b.path_m)
+    again = LearnedPlanner.from_model_dir(tiny_model_dir, FAST).plan(occ, START, GOAL)
+    assert np.array_equal(again.path_m, batch[0].path_m)
+    # Network only: the network's own path comes back, pinned to the query.
+    raw = planner.plan(occ, START, GOAL, allow_repair=False)
+    assert raw.path_m.shape[0] >= 2
+    assert np.array_equal(raw.path_m[0], START) and np.array_equal(raw.path_m[-1], GOAL)
+    assert (raw.status == PlanStatus.SUCCESS) == path_is_free_m(occ, raw.path_m)
+    # The CAE code is computed once per map and kept in its context.
+    assert "recall_context" in planner.map_context(occ).extras

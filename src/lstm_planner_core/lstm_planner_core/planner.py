@@ -46,9 +46,8 @@ from pathlib import Path
 from typing import Any, Protocol, Sequence
 
 import numpy as np
-from scipy import ndimage
 
-from lstm_planner_core.collision import points_blocked, polyline_blocked, segments_blocked
+from lstm_planner_core.collision import points_blocked, polyline_blocked
 from lstm_planner_core.frames import NetworkFrame
 from lstm_planner_core.occupancy_map import BlockingConfig, OccupancyMap
 from lstm_planner_core.planner_types import PathSource, PlanResult, PlanStatus
@@ -138,7 +137,6 @@ class MapContext:
     frame: NetworkFrame
     extras: dict[str, Any] = field(default_factory=dict)
     _image: np.ndarray | None = None
-    _components: np.ndarray | None = None
     _expert: Any = None
 
     @property
@@ -149,23 +147,6 @@ class MapContext:
             image.setflags(write=False)
             self._image = image
         return self._image
-
-    def connected(self, a_m: np.ndarray, b_m: np.ndarray) -> bool:
-        """Whether free points ``a`` and ``b`` (world metres) can be joined by any free path.
-
-        Exact under the closed-square rule: a path can pass from one cell to another only
-        through a shared edge of two free cells (a corner touches all four cells around it), so
-        two free points are joinable exactly when their cells are 4-connected through free
-        cells. The labels are computed once per map.
-        """
-        if self._components is None:
-            labels, _ = ndimage.label(~self.blocked)  # default structure: 4-connectivity
-            labels.setflags(write=False)
-            self._components = labels
-        cells = np.floor(self.occupancy.world_to_cell(np.stack([a_m, b_m]))).astype(np.intp)
-        la = self._components[cells[0, 1], cells[0, 0]]
-        lb = self._components[cells[1, 1], cells[1, 0]]
-        return bool(la != 0 and la == lb)
 
     def expert(self) -> Any:
         """The RRT-Connect expert of this map (built once), used for repair and fallback."""
@@ -253,7 +234,7 @@ class NetworkProposer:
         recaller = self._recaller(context.frame)
         recall_context = context.extras.get(self._EXTRAS_KEY)
         if recall_context is None:
-            recall_context = recaller.context(image=context.image, frame=context.frame)
+            recall_context = recaller.context(image=np.array(context.image), frame=context.frame)
             context.extras[self._EXTRAS_KEY] = recall_context
         frame = context.frame
         batch = recaller.recall_batch(frame.world_to_net(starts_m), frame.world_to_net(goals_m),
@@ -505,10 +486,6 @@ class LearnedPlanner:
             return PlanResult(PlanStatus.NO_VALID_PATH, path_m=path,
                               message=f"the network's path collides on {int(bad.sum())} of "
                                       f"{bad.size} segments (repair off)")
-        if not context.connected(start_m, goal_m):
-            return PlanResult(PlanStatus.NO_VALID_PATH,
-                              message="the goal is unreachable: start and goal lie in "
-                                      "different free regions of the map")
         seed = query_seed(context.digest, start_m, goal_m)
         repaired = self._repair(context, path, cells, bad, seed)
         if repaired is not None:
@@ -563,27 +540,15 @@ class LearnedPlanner:
                           message=f"repair failed and the fallback plan found no path "
                                   f"({result.status.name})")
 
-    def _shortcut(self, context: MapContext, path: np.ndarray) -> np.ndarray:
-        """Greedy vertex pruning with exact checks: from each kept node, jump to the farthest
-        node it sees (one vectorised check per kept node). Deterministic; never adds a
-        collision, since only free segments are taken."""
+    @staticmethod
+    def _shortcut(context: MapContext, path: np.ndarray) -> np.ndarray:
+        """Greedy vertex pruning (string pulling) with the exact check: from each kept node,
+        jump to the farthest node in straight view. Deterministic; only free segments are
+        taken, so a free path stays free."""
+        from lstm_planner_core.expert import _pull_run  # the expert's string pulling, reused
         if path.shape[0] <= 2:
             return path
-        cells = context.occupancy.world_to_cell(path)
-        keep = [0]
-        i = 0
-        last = path.shape[0] - 1
-        while i < last:
-            candidates = np.arange(last, i + 1, -1)  # farthest first; i + 1 needs no check
-            if candidates.size:
-                free = ~segments_blocked(context.blocked,
-                                         np.repeat(cells[i:i + 1], candidates.size, axis=0),
-                                         cells[candidates])
-                i = int(candidates[np.argmax(free)]) if free.any() else i + 1
-            else:
-                i += 1
-            keep.append(i)
-        return path[keep]
+        return path[_pull_run(context.blocked, context.occupancy.world_to_cell(path))]
 
     @staticmethod
     def _checked(context: MapContext, path: np.ndarray, source: PathSource) -> PlanResult:
