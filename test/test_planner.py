@@ -365,3 +365,25 @@ def test_real_network_end_to_end(tiny_model_dir: Path) -> None:
     assert (raw.status == PlanStatus.SUCCESS) == path_is_free_m(occ, raw.path_m)
     # The CAE code is computed once per map and kept in its context.
     assert "recall_context" in planner.map_context(occ).extras
+
+
+def test_two_tier_checks_give_the_exact_verdict() -> None:
+    """The fast tier never changes a verdict of the exact closed-square check, grazing cases
+    (segments along grid lines, through corners, ending on edges) included."""
+    from lstm_planner_core.collision import points_blocked, polyline_blocked
+    rng = np.random.default_rng(11)
+    grid = np.where(rng.random((40, 50)) < 0.08, 100, 0).astype(np.int8)
+    occ = OccupancyMap(grid, 0.05, (-1.3, 0.7))
+    ctx = LearnedPlanner(StraightLine(), FAST).map_context(occ)
+    for trial in range(400):
+        n = int(rng.integers(2, 8))
+        cells = rng.uniform(-0.5, 50.5, size=(n, 2))
+        if trial % 2:  # snap to grid lines and corners, where grazing is decided
+            cells = np.round(cells * rng.choice([1, 2], size=(n, 2))) / 2.0
+        path_m = occ.cell_to_world(cells)
+        exact = polyline_blocked(occ.blocked(), occ.world_to_cell(path_m))
+        assert np.array_equal(ctx.segments_blocked(path_m), exact)
+        assert np.array_equal(ctx.points_blocked(path_m),
+                              points_blocked(occ.blocked(), occ.world_to_cell(path_m)))
+        short = ctx.shortcut(path_m) if not exact.any() else path_m
+        assert not polyline_blocked(occ.blocked(), occ.world_to_cell(short)).any() or exact.any()

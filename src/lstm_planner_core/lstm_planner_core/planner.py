@@ -46,14 +46,24 @@ from pathlib import Path
 from typing import Any, Protocol, Sequence
 
 import numpy as np
+import torch
 
-from lstm_planner_core.collision import points_blocked, polyline_blocked
+from lstm_planner_core.checkpoint import CheckpointError, PathModel, load_model
+from lstm_planner_core.collision import points_blocked, segments_blocked
+from lstm_planner_core.expert import ExpertConfig, ExpertPlanner, ExpertStatus, Teacher
+# The expert's pure-Python cell walk, conservative w.r.t. the exact check (it never calls a
+# segment free that the exact check blocks): the planner's fast first tier of checking.
+from lstm_planner_core.expert import _ExactChecker as ConservativeChecker
 from lstm_planner_core.frames import NetworkFrame
 from lstm_planner_core.occupancy_map import BlockingConfig, OccupancyMap
 from lstm_planner_core.planner_types import PathSource, PlanResult, PlanStatus
+from lstm_planner_core.recall import RecallConfig, Recaller
 
 LOG = logging.getLogger(__name__)
 
+# Maps up to this many cells get the fast conservative checker (it holds the grid as Python
+# lists); larger maps use the exact numpy check alone.
+_FAST_CHECK_MAX_CELLS = 2_000_000
 _DEVICE_PATTERN = re.compile(r"^(cpu|auto|cuda(:\d+)?)$")
 
 
@@ -137,7 +147,8 @@ class MapContext:
     frame: NetworkFrame
     extras: dict[str, Any] = field(default_factory=dict)
     _image: np.ndarray | None = None
-    _expert: Any = None
+    _expert: ExpertPlanner | None = None
+    _fast: ConservativeChecker | None = None
 
     @property
     def image(self) -> np.ndarray:
@@ -148,10 +159,79 @@ class MapContext:
             self._image = image
         return self._image
 
-    def expert(self) -> Any:
+    def _fast_checker(self) -> ConservativeChecker | None:
+        if self._fast is None and self.blocked.size <= _FAST_CHECK_MAX_CELLS:
+            self._fast = ConservativeChecker(self.blocked, self.occupancy.resolution_m,
+                                             self.occupancy.origin_xy_m)
+        return self._fast
+
+    def points_blocked(self, points_m: np.ndarray) -> np.ndarray:
+        """Bool ``[N]``: the exact closed-square verdict on world points ``[N, 2]``.
+
+        Two tiers with the verdict of :func:`collision.points_blocked`: the conservative
+        checker clears most points in microseconds, the exact check decides the rest.
+        """
+        cells = self.occupancy.world_to_cell(np.asarray(points_m, dtype=np.float64))
+        fast = self._fast_checker()
+        if fast is None or not np.isfinite(cells).all():
+            return points_blocked(self.blocked, cells)
+        hit = np.array([fast.point_blocked(float(x), float(y)) for x, y in cells], dtype=bool)
+        if hit.any():
+            hit[hit] = points_blocked(self.blocked, cells[hit])
+        return hit
+
+    def segments_blocked(self, path_m: np.ndarray) -> np.ndarray:
+        """Bool ``[T - 1]``: the exact closed-square verdict on each segment of ``[T, 2]``.
+
+        Two tiers with the verdict of :func:`collision.polyline_blocked` (T >= 2): segments
+        the conservative checker clears are free under the exact rule; the segments it flags
+        are decided by the exact check.
+        """
+        cells = self.occupancy.world_to_cell(np.asarray(path_m, dtype=np.float64))
+        fast = self._fast_checker()
+        if fast is None or not np.isfinite(cells).all():
+            return segments_blocked(self.blocked, cells[:-1], cells[1:])
+        xy = cells.tolist()
+        hit = np.array([fast.segment_blocked(*xy[i], *xy[i + 1]) for i in range(len(xy) - 1)],
+                       dtype=bool)
+        if hit.any():
+            flagged = np.flatnonzero(hit)
+            hit[flagged] = segments_blocked(self.blocked, cells[flagged], cells[flagged + 1])
+        return hit
+
+    def shortcut(self, path_m: np.ndarray) -> np.ndarray:
+        """Greedy vertex pruning (string pulling) of a free path ``[T, 2]``.
+
+        From each kept node, jump to the farthest later node whose straight segment is free,
+        scanning farthest first. A shortcut is taken only when the conservative checker (or,
+        on large maps, the exact check) clears it, so a free path stays free. Deterministic.
+        """
+        n = path_m.shape[0]
+        if n <= 2:
+            return path_m
+        cells = self.occupancy.world_to_cell(path_m)
+        fast = self._fast_checker()
+        xy = cells.tolist()
+        keep = [0]
+        i = 0
+        while i < n - 1:
+            j = n - 1
+            while j > i + 1:
+                if fast is not None:
+                    blocked = fast.segment_blocked(*xy[i], *xy[j])
+                else:
+                    blocked = bool(segments_blocked(self.blocked, cells[i:i + 1],
+                                                    cells[j:j + 1])[0])
+                if not blocked:
+                    break
+                j -= 1
+            keep.append(j)
+            i = j
+        return path_m[keep]
+
+    def expert(self) -> ExpertPlanner:
         """The RRT-Connect expert of this map (built once), used for repair and fallback."""
         if self._expert is None:
-            from lstm_planner_core.expert import ExpertConfig, ExpertPlanner, Teacher
             self._expert = ExpertPlanner(self.occupancy, self.blocking,
                                          ExpertConfig(teacher=Teacher.RRT_CONNECT))
         return self._expert
@@ -190,13 +270,10 @@ class NetworkProposer:
 
     _EXTRAS_KEY = "recall_context"
 
-    def __init__(self, model: Any, config: PlannerConfig = PlannerConfig()) -> None:
-        from lstm_planner_core.recall import RecallConfig, Recaller
+    def __init__(self, model: PathModel, config: PlannerConfig = PlannerConfig()) -> None:
         self.model = model
         self.config = config
-        self._recall_config = RecallConfig
-        self._recaller_cls = Recaller
-        self._recallers: dict[float, Any] = {}
+        self._recallers: dict[float, Recaller] = {}
         self._lock = threading.Lock()
 
     @classmethod
@@ -207,7 +284,6 @@ class NetworkProposer:
         Raises:
             ModelLoadError: missing, incomplete or corrupt model, or an unusable device.
         """
-        from lstm_planner_core.checkpoint import CheckpointError, load_model
         model_path = Path(path)
         if not model_path.exists():
             raise ModelLoadError(f"model not found: {model_path} does not exist")
@@ -217,13 +293,13 @@ class NetworkProposer:
             raise ModelLoadError(f"cannot load the model in {model_path}: {exc}") from exc
         return cls(model, config)
 
-    def _recaller(self, frame: NetworkFrame) -> Any:
+    def _recaller(self, frame: NetworkFrame) -> Recaller:
         threshold = max(frame.length_to_net(self.config.goal_tolerance_m),
                         2.0 / frame.net_size_cells)
         with self._lock:
             recaller = self._recallers.get(threshold)
             if recaller is None:
-                recaller = self._recaller_cls(self.model, self._recall_config(
+                recaller = Recaller(self.model, RecallConfig(
                     goal_threshold=threshold, max_steps=self.config.max_recall_steps))
                 self._recallers[threshold] = recaller
             return recaller
@@ -246,7 +322,6 @@ def _torch_device(device: str) -> str:
     """The torch device string of a config device (``auto``: CUDA when available)."""
     if device != "auto":
         return device
-    import torch
     return "cuda" if torch.cuda.is_available() else "cpu"
 
 
@@ -463,7 +538,7 @@ class LearnedPlanner:
             return _Query(None, None, PlanResult(
                 PlanStatus.GOAL_OUTSIDE_MAP,
                 message=f"goal {goal_m.tolist()} is outside the map {occ.extent_m}"))
-        hit = points_blocked(context.blocked, occ.world_to_cell(np.stack(points)))
+        hit = context.points_blocked(np.stack(points))
         if hit[0]:
             return _Query(None, None, PlanResult(
                 PlanStatus.START_OCCUPIED, message=f"start {start_m.tolist()} is in an obstacle"))
@@ -476,30 +551,29 @@ class LearnedPlanner:
                 proposal: Any, repair: bool) -> PlanResult:
         """Check the proposal, then repair / fall back as needed; check the result last."""
         path = _pin_endpoints(proposal, start_m, goal_m)
-        cells = context.occupancy.world_to_cell(path)
-        bad = polyline_blocked(context.blocked, cells)
+        bad = context.segments_blocked(path)
         if not bad.any():
-            if self.config.shortcut:
-                path = self._shortcut(context, path)
-            return self._checked(context, path, PathSource.NETWORK)
+            if not self.config.shortcut:
+                # This very array was just checked: that check is the last one.
+                return PlanResult(PlanStatus.SUCCESS, path_m=path, source=PathSource.NETWORK)
+            return self._checked(context, context.shortcut(path), PathSource.NETWORK)
         if not repair:
             return PlanResult(PlanStatus.NO_VALID_PATH, path_m=path,
                               message=f"the network's path collides on {int(bad.sum())} of "
                                       f"{bad.size} segments (repair off)")
         seed = query_seed(context.digest, start_m, goal_m)
-        repaired = self._repair(context, path, cells, bad, seed)
+        repaired = self._repair(context, path, bad, seed)
         if repaired is not None:
             if self.config.shortcut:
-                repaired = self._shortcut(context, repaired)
+                repaired = context.shortcut(repaired)
             return self._checked(context, repaired, PathSource.REPAIR)
         return self._fallback(context, start_m, goal_m, seed)
 
-    def _repair(self, context: MapContext, path: np.ndarray, cells: np.ndarray,
-                bad: np.ndarray, seed: int) -> np.ndarray | None:
+    def _repair(self, context: MapContext, path: np.ndarray, bad: np.ndarray,
+                seed: int) -> np.ndarray | None:
         """Replace each colliding stretch by an RRT-Connect path between the nearest valid
         nodes around it; None when a stretch cannot be repaired within the budget."""
-        from lstm_planner_core.expert import ExpertStatus
-        node_ok = ~points_blocked(context.blocked, cells)
+        node_ok = ~context.points_blocked(path)
         node_ok[0] = node_ok[-1] = True  # start and goal are validated free
         deadline = time.perf_counter() + self.config.repair_time_budget_s
         pieces: list[np.ndarray] = []
@@ -524,13 +598,12 @@ class LearnedPlanner:
 
     def _fallback(self, context: MapContext, start_m: np.ndarray, goal_m: np.ndarray,
                   seed: int) -> PlanResult:
-        from lstm_planner_core.expert import ExpertStatus
         result = context.expert().plan(start_m, goal_m, seed=seed,
                                        time_limit_s=self.config.fallback_time_budget_s)
         if result.status == ExpertStatus.SOLVED and len(result.path_m) >= 2:
             path = _pin_endpoints(result.path_m, start_m, goal_m)
             if self.config.shortcut:
-                path = self._shortcut(context, path)
+                path = context.shortcut(path)
             return self._checked(context, path, PathSource.FALLBACK)
         if result.status == ExpertStatus.TIMEOUT:
             return PlanResult(PlanStatus.TIMEOUT,
@@ -541,20 +614,9 @@ class LearnedPlanner:
                                   f"({result.status.name})")
 
     @staticmethod
-    def _shortcut(context: MapContext, path: np.ndarray) -> np.ndarray:
-        """Greedy vertex pruning (string pulling) with the exact check: from each kept node,
-        jump to the farthest node in straight view. Deterministic; only free segments are
-        taken, so a free path stays free."""
-        from lstm_planner_core.expert import _pull_run  # the expert's string pulling, reused
-        if path.shape[0] <= 2:
-            return path
-        return path[_pull_run(context.blocked, context.occupancy.world_to_cell(path))]
-
-    @staticmethod
     def _checked(context: MapContext, path: np.ndarray, source: PathSource) -> PlanResult:
         """The last check: a SUCCESS path never touches a blocked cell."""
-        if path.shape[0] >= 2 and not polyline_blocked(
-                context.blocked, context.occupancy.world_to_cell(path)).any():
+        if path.shape[0] >= 2 and not context.segments_blocked(path).any():
             return PlanResult(PlanStatus.SUCCESS, path_m=path, source=source)
         LOG.error("a %s path failed the final check; rejected", source.value)
         return PlanResult(PlanStatus.NO_VALID_PATH,
