@@ -290,7 +290,9 @@ class NetworkProposer:
         try:
             model = load_model(model_path, map_location=_torch_device(config.device))
         except (CheckpointError, OSError, RuntimeError, ValueError) as exc:
-            raise ModelLoadError(f"cannot load the model in {model_path}: {exc}") from exc
+            # torch's messages run over many lines; the first one says what is wrong.
+            reason = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
+            raise ModelLoadError(f"cannot load the model in {model_path}: {reason}") from exc
         return cls(model, config)
 
     def _recaller(self, frame: NetworkFrame) -> Recaller:
