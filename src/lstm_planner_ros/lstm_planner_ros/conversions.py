@@ -57,7 +57,10 @@ def occupancy_map_from_msg(msg: OccupancyGrid) -> OccupancyMap:
         raise ConversionError(
             f"map data has {len(msg.data)} cells but width*height = {width}*{height} = "
             f"{width * height}", code)
-    resolution = float(info.resolution)
+    # The field is float32: take the shortest decimal that round-trips it (0.02, not
+    # 0.0199999995...), so a map's extent is what its publisher meant.
+    resolution = float(str(np.float32(info.resolution))) if math.isfinite(info.resolution) \
+        else float(info.resolution)
     if not math.isfinite(resolution) or resolution <= 0.0:
         raise ConversionError(f"map resolution must be finite and > 0 m/cell, got {resolution}",
                               code)

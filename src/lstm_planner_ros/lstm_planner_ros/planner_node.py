@@ -35,26 +35,13 @@ from rclpy.exceptions import (InvalidParameterTypeException, InvalidParameterVal
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from lstm_planner_ros import conversions as conv
 from lstm_planner_ros.parameters import (PLANNER_PARAMETERS, PlannerNodeSettings,
                                          default_values, planner_settings_from_values)
+from lstm_planner_ros.qos import MAP_QOS, PLAN_QOS, POSE_QOS
 
 NODE_NAME = "planner_node"
-
-# map_server latches the map: a late subscriber must still get the last one.
-MAP_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
-                     reliability=ReliabilityPolicy.RELIABLE,
-                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
-# RViz's tools and `ros2 topic pub` publish poses reliable + volatile.
-POSE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
-                      reliability=ReliabilityPolicy.RELIABLE,
-                      durability=DurabilityPolicy.VOLATILE)
-PLAN_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
-                      reliability=ReliabilityPolicy.RELIABLE,
-                      durability=DurabilityPolicy.VOLATILE)
-
 
 class StartupError(RuntimeError):
     """The node cannot start (invalid parameters, missing or corrupt model)."""
