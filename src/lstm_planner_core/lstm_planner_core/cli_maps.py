@@ -1,0 +1,193 @@
+"""`lstm-planner maps ...`: generate the paper's random maps, and draw sheets of maps.
+
+Maps are written in the map_server format (``map_NN.yaml`` + ``map_NN.pgm``, loadable by Nav2
+and RViz) with an obstacle sidecar ``map_NN.obstacles.json`` (the generator seed and the
+rectangles that made the map), so that a map can be perturbed later (paper Fig. 8).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+
+from lstm_planner_core.cli import UserError
+from lstm_planner_core.environments import (GOAL_REGION, START_REGION, Box, Environment,
+                                            EnvironmentConfig, generate_environment)
+from lstm_planner_core.map_io import load_map, save_map
+from lstm_planner_core.occupancy_map import MapError, OccupancyMap
+
+SIDECAR_SUFFIX = ".obstacles.json"
+SIDECAR_VERSION = 1
+
+
+def sidecar_path(yaml_path: str | os.PathLike) -> Path:
+    """The obstacle sidecar next to a map YAML (``map_00.yaml`` -> ``map_00.obstacles.json``)."""
+    path = Path(yaml_path)
+    return path.with_name(path.stem + SIDECAR_SUFFIX)
+
+
+def save_environment(env: Environment, yaml_path: str | os.PathLike) -> Path:
+    """Write a generated environment: map_server YAML + PGM, and its obstacle sidecar."""
+    path = save_map(env.occupancy, yaml_path)
+    rows = ",\n  ".join(json.dumps([b.x_min, b.y_min, b.x_max, b.y_max]) for b in env.obstacles)
+    text = (f'{{"format_version": {SIDECAR_VERSION}, "seed": {int(env.seed)}, '
+            f'"size_cells": {env.occupancy.width_cells},\n'
+            f' "columns": ["x_min", "y_min", "x_max", "y_max"],\n'
+            f' "obstacles_m": [\n  {rows}\n ]}}\n')
+    sidecar = sidecar_path(path)
+    tmp = sidecar.with_suffix(".tmp")
+    tmp.write_text(text, encoding="utf-8")
+    os.replace(tmp, sidecar)
+    return path
+
+
+def load_environment(yaml_path: str | os.PathLike) -> OccupancyMap | Environment:
+    """Load a map; with an obstacle sidecar next to it, the :class:`Environment` it came from.
+
+    Raises:
+        MapError: the map or its sidecar cannot be read.
+    """
+    occupancy = load_map(yaml_path)
+    sidecar = sidecar_path(yaml_path)
+    if not sidecar.exists():
+        return occupancy
+    try:
+        side = json.loads(sidecar.read_text(encoding="utf-8"))
+        boxes = tuple(Box(*(float(v) for v in row)) for row in side["obstacles_m"])
+        seed = int(side.get("seed", -1))
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise MapError(f"obstacle sidecar {sidecar} is unreadable: {exc}") from exc
+    return Environment(occupancy, boxes, seed)
+
+
+def read_map_dir(directory: str | os.PathLike) -> list[OccupancyMap | Environment]:
+    """Every ``*.yaml`` map of a directory, sorted by name (sidecars honoured).
+
+    Raises:
+        UserError: the directory is missing or holds no map YAML.
+        MapError: a map cannot be read.
+    """
+    root = Path(directory)
+    if not root.is_dir():
+        raise UserError(f"map directory {root} does not exist")
+    files = sorted(p for p in root.glob("*.yaml") if p.is_file())
+    if not files:
+        raise UserError(f"no map YAML files (*.yaml) in {root}")
+    return [load_environment(p) for p in files]
+
+
+def draw_sheet(maps: Sequence[OccupancyMap | Environment], titles: Sequence[str],
+               png_path: str | os.PathLike, show_regions: bool = True) -> Path:
+    """Write a PNG sheet of maps (obstacles black, unknown grey, Cs/Cg outlined)."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.patches import Rectangle
+
+    n = len(maps)
+    cols = min(5, n)
+    rows = (n + cols - 1) // cols
+    fig, axes = plt.subplots(rows, cols, figsize=(2.6 * cols, 2.8 * rows), squeeze=False)
+    for ax in axes.ravel():
+        ax.axis("off")
+    for ax, item, title in zip(axes.ravel(), maps, titles):
+        occ = item.occupancy if isinstance(item, Environment) else item
+        x0, x1, y0, y1 = occ.extent_m
+        shade = np.where(occ.grid < 0, 0.6, np.where(occ.grid >= 50, 0.0, 1.0))
+        ax.imshow(shade, origin="lower", extent=(x0, x1, y0, y1), cmap="gray", vmin=0, vmax=1,
+                  interpolation="nearest")
+        if show_regions:
+            for region, colour in ((START_REGION, "tab:green"), (GOAL_REGION, "tab:red")):
+                ax.add_patch(Rectangle((region.x_min, region.y_min),
+                                       region.x_max - region.x_min,
+                                       region.y_max - region.y_min,
+                                       fill=False, edgecolor=colour, linewidth=1.2))
+        ax.set_title(title, fontsize=9)
+        ax.axis("on")
+        ax.set_xticks([])
+        ax.set_yticks([])
+    fig.tight_layout()
+    out = Path(png_path)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    return out
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}")
+    if value <= 0:
+        raise argparse.ArgumentTypeError(f"expected a number > 0, got {value}")
+    return value
+
+
+def _cmd_generate(args: argparse.Namespace) -> int:
+    out = Path(args.out)
+    config = EnvironmentConfig(size_cells=args.size_cells)
+    envs, titles = [], []
+    for i in range(args.count):
+        seed = args.seed + i
+        try:
+            env = generate_environment(seed, config)
+        except RuntimeError as exc:
+            raise UserError(str(exc)) from exc
+        path = save_environment(env, out / f"map_{i:02d}.yaml")
+        envs.append(env)
+        titles.append(f"{path.stem} (seed {seed}, {len(env.obstacles)} boxes)")
+        print(f"wrote {path} (+ .pgm, {sidecar_path(path).name})")
+    if args.png:
+        print(f"wrote {draw_sheet(envs, titles, args.png)}")
+    return 0
+
+
+def _cmd_show(args: argparse.Namespace) -> int:
+    maps, titles = [], []
+    for name in args.maps:
+        path = Path(name)
+        items = read_map_dir(path) if path.is_dir() else [load_environment(path)]
+        names = (sorted(p.stem for p in path.glob("*.yaml")) if path.is_dir() else [path.stem])
+        maps.extend(items)
+        titles.extend(names)
+    print(f"wrote {draw_sheet(maps, titles, args.png, show_regions=not args.no_regions)}")
+    return 0
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add ``maps generate`` and ``maps show`` to the top-level parser."""
+    parser = subparsers.add_parser(
+        "maps", help="generate random maps of the paper, draw map sheets",
+        description="Random 2-D environments as in the paper: [-1, 1]^2 m as 100x100 cells "
+                    "with rectangular obstacles kept out of the start region Cs and goal "
+                    "region Cg. Written as map_server YAML + PGM (open them in RViz or Nav2) "
+                    "plus an obstacle sidecar JSON.")
+    sub = parser.add_subparsers(dest="maps_command", metavar="ACTION", required=True)
+    gen = sub.add_parser(
+        "generate", help="write N seeded random maps",
+        description="Write map_00.yaml ... (seeds S, S+1, ...) into DIR; the same seed always "
+                    "gives the same map.",
+        epilog="example: lstm-planner maps generate --out maps/ --count 10 --seed 0 "
+               "--png maps/maps_sheet.png")
+    gen.add_argument("--out", required=True, metavar="DIR", help="output directory")
+    gen.add_argument("--count", type=_positive_int, default=10, metavar="N",
+                     help="number of maps (default 10)")
+    gen.add_argument("--seed", type=int, default=0, metavar="S",
+                     help="seed of the first map; map i uses S + i (default 0)")
+    gen.add_argument("--size-cells", type=_positive_int, default=100, metavar="CELLS",
+                     help="cells per side over [-1, 1] m (default 100: 0.02 m cells)")
+    gen.add_argument("--png", metavar="FILE", help="also draw all maps on one PNG sheet")
+    gen.set_defaults(func=_cmd_generate)
+    show = sub.add_parser("show", help="draw maps (YAML files or directories) on a PNG sheet",
+                          epilog="example: lstm-planner maps show maps/ --png sheet.png")
+    show.add_argument("maps", nargs="+", metavar="MAP", help="map YAML files or directories")
+    show.add_argument("--png", required=True, metavar="FILE", help="the PNG to write")
+    show.add_argument("--no-regions", action="store_true",
+                      help="do not outline the start and goal regions")
+    show.set_defaults(func=_cmd_show)
