@@ -389,3 +389,19 @@ class Recaller:
         paths[np.arange(b), lengths - 1] = goals
         return BatchRecallResult(paths=paths, lengths=lengths.astype(np.int64),
                                  reached_goal=reached, steps=steps)
+
+
+def model_recall_config(model: PathModel, **overrides: object) -> RecallConfig:
+    """The recall settings the model was trained and validated with (its checkpoint's
+    training config), with ``overrides`` applied; defaults where the checkpoint has none.
+
+    Raises:
+        RecallError: an override or stored value is invalid or unknown.
+    """
+    stored = model.provenance.train_config.get("recall", {})
+    values = {k: v for k, v in dict(stored).items() if k in RecallConfig.__dataclass_fields__}
+    unknown = sorted(set(overrides) - set(RecallConfig.__dataclass_fields__))
+    if unknown:
+        raise RecallError(f"unknown recall settings {unknown}")
+    values.update({k: v for k, v in overrides.items() if v is not None})
+    return RecallConfig(**values)

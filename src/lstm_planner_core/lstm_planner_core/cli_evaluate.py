@@ -1,0 +1,216 @@
+"""`lstm-planner evaluate ...`: the paper's evaluations of a trained model (network only).
+
+    table3   success rate per trained map over N random Cs -> Cg pairs (default 10,000):
+             table on stdout, table3.csv, table3_examples.png (like Fig. 6)
+    perturb  Fig. 8: map K's obstacles moved by up to +-d, collision rate vs d
+             (perturb.csv, perturb.png)
+    unseen   Fig. 7: Table 3's protocol on new random maps (unseen.csv, unseen_examples.png)
+    lengths  recalled path length vs the expert's and vs the shortest path (lengths.json)
+    latency  single-query and batched recall time (latency.json)
+
+Every result is also written as JSON (``summary.json``) next to the CSV / PNG files in --out.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from dataclasses import asdict
+from pathlib import Path
+from typing import Any
+
+from lstm_planner_core.cli import UserError
+
+DEFAULT_SHIFTS = (0.01, 0.02, 0.05, 0.08, 0.1, 0.12, 0.15, 0.2)
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add the ``evaluate`` sub-command and its protocols."""
+    parser = subparsers.add_parser("evaluate", help="the paper's evaluations (Table 3, Fig. 8, "
+                                   "unseen maps, lengths, latency)", description=__doc__,
+                                   formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = parser.add_subparsers(dest="protocol", metavar="PROTOCOL")
+    parser.set_defaults(func=lambda args: parser.print_help() or 2)
+
+    def common(p: argparse.ArgumentParser, data: bool = True) -> None:
+        p.add_argument("--model", required=True, type=Path, metavar="DIR|CKPT",
+                       help="model directory (model.pt) or LSTM checkpoint")
+        if data:
+            p.add_argument("--data", required=True, type=Path, metavar="DIR",
+                           help="the dataset the model was trained on (its maps)")
+        p.add_argument("--out", type=Path, metavar="DIR", help="write CSV/PNG/JSON here")
+        p.add_argument("--seed", type=int, default=0, help="seeds the random queries")
+        p.add_argument("--goal-threshold", type=float, help="recall stop distance "
+                       "(network units; default: the model's training setting)")
+        p.add_argument("--max-steps", type=int, help="recall step limit (default: model's)")
+        p.add_argument("--threads", type=int, default=2, help="torch / BLAS threads")
+
+    t3 = sub.add_parser("table3", help="success rate per trained map (Table 3)",
+                        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    common(t3)
+    t3.add_argument("--pairs", type=int, default=10_000, help="queries per map")
+    t3.add_argument("--examples", type=int, default=8, help="paths drawn per map in the PNG")
+    t3.set_defaults(func=run_table3)
+
+    pe = sub.add_parser("perturb", help="collision rate vs obstacle shift on one map (Fig. 8)",
+                        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    common(pe)
+    pe.add_argument("--map-index", type=int, default=0, help="0-based map (map 1 = 0)")
+    pe.add_argument("--shifts", default=",".join(str(d) for d in DEFAULT_SHIFTS),
+                    help="comma-separated largest shifts d (metres)")
+    pe.add_argument("--maps-per-shift", type=int, default=20, help="perturbed maps per d")
+    pe.add_argument("--pairs", type=int, default=500, help="queries per perturbed map")
+    pe.set_defaults(func=run_perturb)
+
+    un = sub.add_parser("unseen", help="Table 3's protocol on new random maps (Fig. 7)",
+                        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    common(un, data=False)
+    un.add_argument("--maps", type=int, default=20, help="new random maps")
+    un.add_argument("--pairs", type=int, default=1000, help="queries per map")
+    un.add_argument("--examples", type=int, default=8, help="paths drawn per map in the PNG")
+    un.set_defaults(func=run_unseen)
+
+    le = sub.add_parser("lengths", help="path length vs the expert and the shortest path",
+                        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    common(le)
+    le.add_argument("--queries", type=int, default=200, help="dataset queries per map")
+    le.add_argument("--shortest", type=int, default=50,
+                    help="of those, how many per map get a shortest path (0 = skip)")
+    le.set_defaults(func=run_lengths)
+
+    la = sub.add_parser("latency", help="single-query and batched recall latency",
+                        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    common(la)
+    la.add_argument("--map-index", type=int, default=0, help="0-based map")
+    la.add_argument("--queries", type=int, default=300, help="single queries timed")
+    la.add_argument("--batch", type=int, default=1000, help="batch size timed")
+    la.set_defaults(func=run_latency)
+
+
+def _setup(args: argparse.Namespace) -> tuple[Any, list[Any]]:
+    """The recaller and (when --data is given) the dataset's maps."""
+    import torch
+
+    from lstm_planner_core.checkpoint import load_model
+    from lstm_planner_core.recall import Recaller, model_recall_config
+    if args.threads < 1:
+        raise UserError("--threads must be >= 1")
+    torch.set_num_threads(args.threads)
+    model = load_model(args.model)
+    config = model_recall_config(model, goal_threshold=args.goal_threshold,
+                                 max_steps=args.max_steps)
+    samples: list[Any] = []
+    if getattr(args, "data", None) is not None:
+        from lstm_planner_core.dataset import load_dataset
+        samples = load_dataset(args.data)
+        if not samples:
+            raise UserError(f"dataset {args.data} has no maps")
+    return Recaller(model, config), samples
+
+
+def _out(args: argparse.Namespace, name: str) -> Path:
+    out = args.out if args.out is not None else Path("runs") / "eval" / name
+    out.mkdir(parents=True, exist_ok=True)
+    return out
+
+
+def _summary(out: Path, name: str, payload: dict[str, Any]) -> None:
+    path = out / "summary.json"
+    data = json.loads(path.read_text()) if path.is_file() else {}
+    data[name] = payload
+    path.write_text(json.dumps(data, indent=2, default=float) + "\n", encoding="utf-8")
+
+
+def _report_runs(args: argparse.Namespace, name: str, runs: list[Any],
+                 maps: list[Any]) -> int:
+    from lstm_planner_core.evaluate import format_table, plot_examples, write_rows_csv
+    out = _out(args, name)
+    rows = [r.evaluation for r in runs]
+    print(format_table(rows))
+    write_rows_csv(rows, out / f"{name}.csv")
+    plot_examples(runs, maps, out / f"{name}_examples.png", examples=args.examples)
+    rates = [r.success_rate for r in rows]
+    _summary(out, name, {"model": str(args.model), "pairs": args.pairs, "seed": args.seed,
+                         "mean_success_rate": sum(rates) / len(rates),
+                         "worst_success_rate": min(rates),
+                         "maps": [asdict(r) for r in rows]})
+    print(f"wrote {out / f'{name}.csv'}, {out / f'{name}_examples.png'}")
+    return 0
+
+
+def run_table3(args: argparse.Namespace) -> int:
+    """Table 3 on the dataset's maps."""
+    from lstm_planner_core.evaluate import table3
+    recaller, samples = _setup(args)
+    maps = [s.occupancy for s in samples]
+    runs = table3(recaller, maps, pairs=args.pairs, seed=args.seed)
+    return _report_runs(args, "table3", runs, maps)
+
+
+def run_unseen(args: argparse.Namespace) -> int:
+    """Table 3's protocol on new random maps."""
+    from lstm_planner_core.environments import generate_environment
+    from lstm_planner_core.evaluate import UNSEEN_SEED_BASE, unseen
+    recaller, _ = _setup(args)
+    runs = unseen(recaller, maps=args.maps, pairs=args.pairs, seed=args.seed)
+    maps = [generate_environment(UNSEEN_SEED_BASE + args.seed * 1000 + i).occupancy
+            for i in range(args.maps)]
+    return _report_runs(args, "unseen", runs, maps)
+
+
+def run_perturb(args: argparse.Namespace) -> int:
+    """Fig. 8 on one trained map."""
+    from lstm_planner_core.evaluate import (environment_of, perturb_curve, plot_perturb,
+                                            write_rows_csv)
+    recaller, samples = _setup(args)
+    if not 0 <= args.map_index < len(samples):
+        raise UserError(f"--map-index {args.map_index} outside 0..{len(samples) - 1}")
+    env = environment_of(samples[args.map_index])
+    if not env.obstacles:
+        raise UserError("that map has no obstacle list (a given map); perturb needs boxes")
+    try:
+        shifts = [float(v) for v in args.shifts.split(",") if v.strip()]
+    except ValueError as exc:
+        raise UserError(f"bad --shifts: {exc}") from exc
+    rows = perturb_curve(recaller, env, shifts, args.maps_per_shift, args.pairs, args.seed)
+    out = _out(args, "perturb")
+    print(f"{'d [m]':>8}{'collision %':>13}{'std':>8}")
+    for r in rows:
+        print(f"{r.max_shift_m:>8.3f}{100 * r.collision_rate:>13.2f}"
+              f"{100 * r.collision_rate_std:>8.2f}")
+    write_rows_csv(rows, out / "perturb.csv")
+    plot_perturb(rows, out / "perturb.png")
+    _summary(out, "perturb", {"model": str(args.model), "map_index": args.map_index,
+                              "rows": [asdict(r) for r in rows]})
+    print(f"wrote {out / 'perturb.csv'}, {out / 'perturb.png'}")
+    return 0
+
+
+def run_lengths(args: argparse.Namespace) -> int:
+    """Path lengths vs the expert and the shortest path."""
+    from lstm_planner_core.evaluate import compare_lengths
+    recaller, samples = _setup(args)
+    res = compare_lengths(recaller, samples, args.queries, args.shortest, args.seed)
+    print(f"queries {res.queries}, success {100 * res.success_rate:.2f}%, length / expert "
+          f"{res.ratio_to_expert:.4f}, length / shortest {res.ratio_to_shortest:.4f} "
+          f"({res.shortest_queries} shortest paths){'; ' + res.note if res.note else ''}")
+    out = _out(args, "lengths")
+    _summary(out, "lengths", {"model": str(args.model), **asdict(res)})
+    return 0
+
+
+def run_latency(args: argparse.Namespace) -> int:
+    """Recall latency on one map."""
+    from lstm_planner_core.evaluate import measure_latency
+    recaller, samples = _setup(args)
+    if not 0 <= args.map_index < len(samples):
+        raise UserError(f"--map-index {args.map_index} outside 0..{len(samples) - 1}")
+    res = measure_latency(recaller, samples[args.map_index].occupancy, args.queries,
+                          args.batch, args.seed)
+    print(f"per map: {res.context_ms:.3f} ms; single query: median {res.single_ms_median:.3f} "
+          f"ms, p95 {res.single_ms_p95:.3f} ms, {res.single_us_per_step:.1f} us/step over "
+          f"{res.mean_steps:.1f} steps; batch of {res.batch_size}: "
+          f"{res.batch_us_per_query:.1f} us/query")
+    out = _out(args, "latency")
+    _summary(out, "latency", {"model": str(args.model), **asdict(res)})
+    return 0

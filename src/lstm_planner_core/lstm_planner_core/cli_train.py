@@ -1,0 +1,117 @@
+"""`lstm-planner train cae|lstm`: train the networks (see :mod:`lstm_planner_core.training`).
+
+Examples::
+
+    lstm-planner train cae --config models/configs/paper.yaml --out runs/cae
+    lstm-planner train lstm --data data/paper --cae runs/cae/model.pt \
+        --config models/configs/improved.yaml --out runs/lstm
+    lstm-planner train lstm ... --resume runs/lstm/last.pt      # continue an interrupted run
+
+A run directory holds ``model.pt`` (best so far), ``last.pt`` (resume state),
+``learning_curve.csv`` / ``.png`` and ``recipe.yaml`` (the exact configuration used).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import sys
+from pathlib import Path
+
+import yaml
+
+from lstm_planner_core.cli import UserError
+from lstm_planner_core.training import (CAETrainConfig, LSTMTrainConfig, TrainingRecipe,
+                                        load_recipe, train_config_to_dict)
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add the ``train`` sub-command with ``cae`` and ``lstm``."""
+    parser = subparsers.add_parser("train", help="train the CAE or the path LSTM",
+                                   description=__doc__,
+                                   formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = parser.add_subparsers(dest="network", metavar="NETWORK")
+    parser.set_defaults(func=lambda args: parser.print_help() or 2)
+
+    def common(p: argparse.ArgumentParser) -> None:
+        p.add_argument("--out", required=True, type=Path, metavar="DIR", help="run directory")
+        p.add_argument("--config", type=Path, metavar="RECIPE.yaml",
+                       help="YAML recipe (models/configs/*.yaml); default: the paper's")
+        p.add_argument("--epochs", type=int, help="override the recipe's epochs")
+        p.add_argument("--seed", type=int, help="override the recipe's seed")
+        p.add_argument("--threads", type=int, help="torch threads (default: the recipe's)")
+        p.add_argument("--resume", type=Path, metavar="last.pt",
+                       help="continue from a run's last.pt")
+        p.add_argument("--no-progress", action="store_true", help="no progress bars")
+
+    cae = sub.add_parser("cae", help="train the CAE on random environment images",
+                         formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    common(cae)
+    cae.add_argument("--images", type=int, help="override the number of training images")
+    cae.set_defaults(func=run_cae)
+
+    lstm = sub.add_parser("lstm", help="train the path LSTM on a dataset (closed loop, BPTT)",
+                          formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    common(lstm)
+    lstm.add_argument("--data", required=True, type=Path, metavar="DIR",
+                      help="dataset directory (lstm-planner dataset build)")
+    lstm.add_argument("--cae", type=Path, metavar="CKPT",
+                      help="the trained CAE (model.pt of a train cae run); not needed with "
+                           "--resume")
+    lstm.set_defaults(func=run_lstm)
+
+
+def _recipe(args: argparse.Namespace) -> TrainingRecipe:
+    if args.config is None:
+        return TrainingRecipe()
+    if not args.config.is_file():
+        raise UserError(f"no recipe file {args.config}")
+    return load_recipe(args.config)
+
+
+def _overrides(config: CAETrainConfig | LSTMTrainConfig, args: argparse.Namespace,
+               extra: dict | None = None) -> CAETrainConfig | LSTMTrainConfig:
+    changes = {k: v for k, v in {"epochs": args.epochs, "seed": args.seed,
+                                 "num_threads": args.threads, **(extra or {})}.items()
+               if v is not None}
+    return dataclasses.replace(config, **changes)
+
+
+def _write_recipe(out: Path, section: str, config: CAETrainConfig | LSTMTrainConfig) -> None:
+    out.mkdir(parents=True, exist_ok=True)
+    text = yaml.safe_dump({section: train_config_to_dict(config)}, sort_keys=False)
+    (out / "recipe.yaml").write_text(f"# {' '.join(sys.argv)}\n{text}", encoding="utf-8")
+
+
+def run_cae(args: argparse.Namespace) -> int:
+    """Train the CAE."""
+    from lstm_planner_core.training import train_cae
+    config = _overrides(_recipe(args).cae, args, {"num_images": args.images})
+    _write_recipe(args.out, "cae", config)
+    result = train_cae(config, args.out, resume=args.resume, progress=not args.no_progress)
+    print(f"CAE: best val MSE {result.best.get('val_mse', float('nan')):.5f} at epoch "
+          f"{result.best.get('epoch')}; model {result.model_path}")
+    return 0
+
+
+def run_lstm(args: argparse.Namespace) -> int:
+    """Train the path LSTM."""
+    from lstm_planner_core.checkpoint import KIND_CAE, read_checkpoint
+    from lstm_planner_core.dataset import load_dataset, manifest_hash
+    from lstm_planner_core.training import train_lstm
+    config = _overrides(_recipe(args).lstm, args)
+    if args.cae is None and args.resume is None:
+        raise UserError("give --cae (the trained CAE), or --resume")
+    cae = read_checkpoint(args.cae, kind=KIND_CAE) if args.cae is not None else None
+    samples = load_dataset(args.data)
+    if not samples:
+        raise UserError(f"dataset {args.data} has no finished maps")
+    _write_recipe(args.out, "lstm", config)
+    result = train_lstm(samples, cae if cae is not None else {}, config, args.out,
+                        resume=args.resume, data_manifest=manifest_hash(args.data),
+                        progress=not args.no_progress)
+    best = result.best
+    print(f"LSTM: best val free rate {100 * best.get('val_free_rate', 0):.2f}%, node error "
+          f"{best.get('val_node_error', float('nan')):.4f} at epoch {best.get('epoch')}; "
+          f"model {result.model_path}")
+    return 0
