@@ -26,7 +26,9 @@ def model_data_files(models_dir: str = MODELS_DIR) -> list[tuple[str, list[str]]
         rel = os.path.relpath(root, models_dir)
         target = os.path.join("share", PACKAGE, "models", rel) if rel != "." else \
             os.path.join("share", PACKAGE, "models")
-        entries.append((os.path.normpath(target), [os.path.join(root, f) for f in keep]))
+        # setuptools wants source paths relative to the directory setup.py runs in.
+        entries.append((os.path.normpath(target),
+                        [os.path.relpath(os.path.join(root, f)) for f in keep]))
     return entries
 
 
