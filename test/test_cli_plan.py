@@ -133,3 +133,22 @@ def test_unreadable_map_and_bad_csv(capsys: pytest.CaptureFixture, tmp_path: Pat
     code, _, err = run_cli(capsys, "--map", str(map_yaml), "--start", "0", "0", "--goal",
                            "1", "1", "--model", str(corrupt))
     assert code == 2 and "cannot load the model" in err and len(err.strip().splitlines()) == 1
+
+
+def test_benchmark_smoke(capsys: pytest.CaptureFixture, tmp_path: Path, model_dir: Path,
+                         map_yaml: Path) -> None:
+    """`lstm-planner benchmark` runs every method and writes its four outputs (not timed)."""
+    out_dir = tmp_path / "bench"
+    code = cli.main(["benchmark", "--model", str(model_dir), "--maps", str(map_yaml),
+                     "--queries", "3", "--pairs", "free", "--repeats", "2",
+                     "--rrt-star-time", "0.01", "--out-dir", str(out_dir)])
+    out, err = capsys.readouterr()
+    assert code == 0, err
+    table = (out_dir / "benchmark.md").read_text()
+    for method in ("network only", "guarantee", "RRT-Connect", "paper refinement", "RRT*"):
+        assert method in table and method in out
+    record = json.loads((out_dir / "benchmark.json").read_text())
+    assert record["stats"]["learned (guarantee)"]["success_rate_solvable"] == 1.0
+    log = (out_dir / "benchmark.log").read_text().splitlines()
+    assert log[0].startswith("OMPL version") and "5 planners" in log
+    assert log.count(".") == 5 and (out_dir / "benchmark.png").stat().st_size > 1000

@@ -1,0 +1,88 @@
+"""`lstm-planner benchmark`: the learned planner against OMPL planners on identical queries."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from lstm_planner_core.cli import UserError
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add the ``benchmark`` sub-command."""
+    parser = subparsers.add_parser(
+        "benchmark", help="benchmark the learned planner against OMPL planners",
+        description="Run the learned planner (network only, and with the guarantee), "
+                    "RRT-Connect + shortcut, RRT + the paper's refinement and RRT* (fixed "
+                    "time) on the same queries; write a Markdown table, a PNG, a JSON and an "
+                    "OMPL benchmark log (for Planner Arena).",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    parser.add_argument("--model", type=Path, default=None, metavar="DIR",
+                        help="model directory (default: the shipped model)")
+    parser.add_argument("--maps", type=Path, nargs="+", metavar="MAP.yaml",
+                        help="maps in map_server format (default: models/paper/maps/*.yaml "
+                             "of the model's directory tree, else the shipped paper maps)")
+    parser.add_argument("--max-maps", type=int, default=10, help="use at most this many maps")
+    parser.add_argument("--queries", type=int, default=50, help="queries per map")
+    parser.add_argument("--pairs", choices=("cs_cg", "free"), default="cs_cg",
+                        help="queries from the paper's start/goal regions, or anywhere free")
+    parser.add_argument("--repeats", type=int, default=20,
+                        help="repeats of one query for the path-length spread")
+    parser.add_argument("--rrt-star-time", type=float, default=0.05, metavar="S",
+                        help="RRT*'s fixed wall time per query")
+    parser.add_argument("--seed", type=int, default=0, help="seeds the queries and OMPL")
+    parser.add_argument("--device", default="cpu", help="torch device for the CAE")
+    parser.add_argument("--out-dir", type=Path, default=Path("benchmark"), metavar="DIR",
+                        help="where benchmark.md/.png/.json/.log go")
+    parser.set_defaults(func=run)
+
+
+def _default_maps() -> list[Path]:
+    from lstm_planner_core.cli_plan import default_model_dir
+    for root in (Path.cwd() / "models" / "paper" / "maps",
+                 default_model_dir().parent / "paper" / "maps"):
+        maps = sorted(root.glob("*.yaml"))
+        if maps:
+            return maps
+    raise UserError("no maps given and no models/paper/maps/*.yaml found; use --maps")
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run ``benchmark`` with parsed arguments; returns the exit code."""
+    from lstm_planner_core.benchmark import (BenchmarkConfig, markdown_table, run_benchmark,
+                                             save_png, write_json, write_ompl_log)
+    from lstm_planner_core.cli_plan import default_model_dir
+    from lstm_planner_core.map_io import load_map
+    from lstm_planner_core.planner import (LearnedPlanner, ModelLoadError, PlannerConfig,
+                                           PlannerConfigError)
+
+    if args.max_maps < 1:
+        raise UserError("--max-maps must be >= 1")
+    try:
+        config = BenchmarkConfig(queries_per_map=args.queries, pairs=args.pairs,
+                                 repeats=args.repeats, rrt_star_time_s=args.rrt_star_time,
+                                 seed=args.seed)
+    except ValueError as exc:
+        raise UserError(str(exc)) from exc
+    paths = (args.maps or _default_maps())[:args.max_maps]
+    maps = [(p.stem, load_map(p)) for p in paths]
+    model_dir = args.model if args.model is not None else default_model_dir()
+    try:
+        planner = LearnedPlanner.from_model_dir(model_dir, PlannerConfig(device=args.device))
+    except (ModelLoadError, PlannerConfigError) as exc:
+        raise UserError(str(exc)) from exc
+    report = run_benchmark(planner, maps, config, model=str(model_dir),
+                           progress=lambda msg: print(msg, file=sys.stderr, flush=True))
+    try:
+        args.out_dir.mkdir(parents=True, exist_ok=True)
+        table = markdown_table(report)
+        (args.out_dir / "benchmark.md").write_text(table, encoding="utf-8")
+        save_png(report, args.out_dir / "benchmark.png")
+        write_json(report, args.out_dir / "benchmark.json")
+        write_ompl_log(report, args.out_dir / "benchmark.log")
+    except OSError as exc:
+        raise UserError(f"cannot write to {args.out_dir}: {exc.strerror or exc}") from exc
+    print(table)
+    print(f"wrote {args.out_dir}/benchmark.md, .png, .json, .log", file=sys.stderr)
+    return 0
