@@ -6,7 +6,6 @@ import argparse
 import json
 from pathlib import Path
 
-from lstm_planner_core.cli import UserError
 from lstm_planner_core.cli_maps import _positive_int, read_map_dir
 
 
@@ -64,7 +63,7 @@ def _cmd_info(args: argparse.Namespace) -> int:
               f"{'complete' if manifest['complete'] else 'INCOMPLETE'}, "
               f"manifest sha256 {manifest_hash(args.dataset)[:16]}")
     except (OSError, ValueError, KeyError, TypeError, DatasetError) as exc:
-        raise UserError(f"cannot read dataset manifest {path}: {exc}") from exc
+        raise DatasetError(f"cannot read dataset manifest {path}: {exc}") from exc
     return 0
 
 

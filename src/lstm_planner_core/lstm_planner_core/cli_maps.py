@@ -15,7 +15,6 @@ from typing import Sequence
 
 import numpy as np
 
-from lstm_planner_core.cli import UserError
 from lstm_planner_core.environments import (GOAL_REGION, START_REGION, Box, Environment,
                                             EnvironmentConfig, generate_environment)
 from lstm_planner_core.map_io import load_map, save_map
@@ -69,15 +68,14 @@ def read_map_dir(directory: str | os.PathLike) -> list[OccupancyMap | Environmen
     """Every ``*.yaml`` map of a directory, sorted by name (sidecars honoured).
 
     Raises:
-        UserError: the directory is missing or holds no map YAML.
-        MapError: a map cannot be read.
+        MapError: the directory is missing or holds no map YAML, or a map cannot be read.
     """
     root = Path(directory)
     if not root.is_dir():
-        raise UserError(f"map directory {root} does not exist")
+        raise MapError(f"map directory {root} does not exist")
     files = sorted(p for p in root.glob("*.yaml") if p.is_file())
     if not files:
-        raise UserError(f"no map YAML files (*.yaml) in {root}")
+        raise MapError(f"no map YAML files (*.yaml) in {root}")
     return [load_environment(p) for p in files]
 
 
@@ -137,8 +135,8 @@ def _cmd_generate(args: argparse.Namespace) -> int:
         seed = args.seed + i
         try:
             env = generate_environment(seed, config)
-        except RuntimeError as exc:
-            raise UserError(str(exc)) from exc
+        except RuntimeError as exc:  # no acceptable map for this seed
+            raise ValueError(str(exc)) from exc
         path = save_environment(env, out / f"map_{i:02d}.yaml")
         envs.append(env)
         titles.append(f"{path.stem} (seed {seed}, {len(env.obstacles)} boxes)")

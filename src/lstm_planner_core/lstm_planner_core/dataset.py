@@ -523,11 +523,8 @@ class _Build:
         self.partial: dict[int, int] = {}
         self.t0 = time.perf_counter()
         self.pairs_this_run = 0
-        self.bar = None
-        if show_progress_bar:
-            from tqdm import tqdm
-            self.bar = tqdm(total=len(tasks) * config.pairs_per_map, unit="path",
-                            desc="dataset", smoothing=0.1, dynamic_ncols=True)
+        self.show_progress_bar = show_progress_bar
+        self.bar: Any = None
 
     @property
     def manifest_path(self) -> Path:
@@ -557,8 +554,15 @@ class _Build:
                 path.unlink()  # corrupt or foreign: rebuild it
         for stale in self.output_dir.glob(".shard_*.tmp-*"):
             stale.unlink(missing_ok=True)
-        if self.bar is not None:
-            self.bar.update(len(self.entries) * self.config.pairs_per_map)
+
+    def start_bar(self) -> None:
+        """Show the tqdm bar (pairs planned, rate, ETA), counting shards already done."""
+        if self.show_progress_bar:
+            from tqdm import tqdm
+            self.bar = tqdm(total=len(self.tasks) * self.config.pairs_per_map, unit="path",
+                            desc="dataset", smoothing=0.1, dynamic_ncols=True,
+                            initial=len(self.entries) * self.config.pairs_per_map)
+            self.bar.set_postfix(maps=f"{len(self.entries)}/{len(self.tasks)}")
 
     def write_manifest(self, complete: bool) -> None:
         entries = [self.entries[i] for i in sorted(self.entries)]
@@ -676,6 +680,7 @@ def build_dataset(output_dir: str | os.PathLike, config: DatasetConfig,
     try:
         build.load_existing()
         build.write_manifest(complete=False)
+        build.start_bar()
         pending = [t for t in tasks if t.index not in build.entries]
         cancelled = False
         if pending:

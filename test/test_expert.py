@@ -1,0 +1,162 @@
+"""Expert planners: valid paths for every teacher, determinism, failures, any map geometry."""
+
+import numpy as np
+import pytest
+
+from lstm_planner_core.collision import path_is_free_m, segments_blocked
+from lstm_planner_core.dataset import resample_path
+from lstm_planner_core.environments import GOAL_REGION, START_REGION, generate_environment
+from lstm_planner_core.expert import (ExpertConfig, ExpertPlanner, ExpertStatus, Teacher,
+                                      _ExactChecker)
+from lstm_planner_core.occupancy_map import BlockingConfig, OccupancyMap
+
+# RRT* runs a fixed iteration budget; keep it small in tests.
+CONFIGS = {
+    Teacher.RRT_PAPER: ExpertConfig(teacher=Teacher.RRT_PAPER),
+    Teacher.RRT_CONNECT: ExpertConfig(teacher=Teacher.RRT_CONNECT),
+    Teacher.RRT_STAR: ExpertConfig(teacher=Teacher.RRT_STAR, rrt_star_iterations=400),
+    Teacher.SHORTEST_CLEARANCE: ExpertConfig(teacher=Teacher.SHORTEST_CLEARANCE,
+                                             clearance_m=0.06),
+}
+
+
+@pytest.fixture(scope="module")
+def env():
+    return generate_environment(3)
+
+
+@pytest.fixture(scope="module")
+def queries():
+    rng = np.random.default_rng(11)
+    return START_REGION.sample(rng, 6), GOAL_REGION.sample(rng, 6)
+
+
+@pytest.mark.parametrize("teacher", list(Teacher))
+def test_paths_are_valid_with_exact_endpoints(env, queries, teacher):
+    planner = ExpertPlanner(env.occupancy, config=CONFIGS[teacher])
+    starts, goals = queries
+    for k in range(4):
+        result = planner.plan(starts[k], goals[k], seed=k)
+        assert result.status == ExpertStatus.SOLVED, result.message
+        path = result.path_m
+        assert path.dtype == np.float64 and path.ndim == 2 and path.shape[1] == 2
+        assert len(path) >= 2
+        assert np.array_equal(path[0], starts[k]) and np.array_equal(path[-1], goals[k])
+        assert path_is_free_m(env.occupancy, path)
+        assert result.time_s >= 0.0
+
+
+@pytest.mark.parametrize("teacher", list(Teacher))
+def test_same_query_gives_identical_path_whatever_ran_before(env, queries, teacher):
+    starts, goals = queries
+    planner = ExpertPlanner(env.occupancy, config=CONFIGS[teacher])
+    first = planner.plan(starts[0], goals[0], seed=5).path_m
+    # Other queries, another planner and another map in between must not change the answer.
+    planner.plan(starts[1], goals[1], seed=9)
+    other = ExpertPlanner(generate_environment(4).occupancy, config=CONFIGS[teacher])
+    other.plan(starts[2], goals[2], seed=5)
+    planner.plan(starts[0], goals[0], seed=6)
+    again = ExpertPlanner(env.occupancy, config=CONFIGS[teacher]).plan(starts[0], goals[0],
+                                                                       seed=5).path_m
+    assert first.shape[0] >= 2
+    assert np.array_equal(first, again)
+    assert first.tobytes() == planner.plan(starts[0], goals[0], seed=5).path_m.tobytes()
+
+
+def test_the_seed_changes_rrt_paths(env, queries):
+    starts, goals = queries
+    planner = ExpertPlanner(env.occupancy, config=CONFIGS[Teacher.RRT_PAPER])
+    paths = [planner.plan(starts[0], goals[0], seed=s).path_m for s in range(4)]
+    assert any(not np.array_equal(paths[0], p) for p in paths[1:])
+
+
+def test_rrt_paper_node_counts_follow_bspline_subdivision(env, queries):
+    """smoothBSpline(k) turns v vertices into (v - 1) * 2^j + 1 nodes, j <= k."""
+    planner = ExpertPlanner(env.occupancy, config=CONFIGS[Teacher.RRT_PAPER])
+    starts, goals = queries
+    for k in range(4):
+        n = len(planner.plan(starts[k], goals[k], seed=k).path_m)
+        assert any((n - 1) % (2 ** j) == 0 and (n - 1) // (2 ** j) >= 1 for j in range(4))
+
+
+@pytest.mark.parametrize("teacher", list(Teacher))
+def test_blocked_outside_and_disconnected_queries_fail_cleanly(teacher):
+    grid = np.zeros((40, 40), dtype=np.int8)
+    grid[:, 19:21] = 100  # a wall from bottom to top: left and right halves disconnected
+    grid[5, 5] = 100
+    occ = OccupancyMap(grid, 0.05, (0.0, 0.0))
+    planner = ExpertPlanner(occ, config=CONFIGS[teacher])
+    left, right = np.array([0.5, 1.0]), np.array([1.5, 1.0])
+    blocked_point = np.array([5.5 * 0.05, 5.5 * 0.05])
+    cases = [(blocked_point, left, ExpertStatus.INVALID_START),
+             (np.array([-1.0, 0.5]), left, ExpertStatus.INVALID_START),
+             (left, blocked_point, ExpertStatus.INVALID_GOAL),
+             (left, np.array([0.5, 9.0]), ExpertStatus.INVALID_GOAL),
+             (left, right, ExpertStatus.NO_SOLUTION)]
+    for start, goal, status in cases:
+        result = planner.plan(start, goal, seed=1)
+        assert result.status == status, (start, goal, result)
+        assert result.path_m.shape == (0, 2) and result.message
+    assert planner.plan(left, np.array([0.3, 1.8]), seed=1).ok
+
+
+@pytest.mark.parametrize("teacher", list(Teacher))
+def test_any_map_size_resolution_and_origin(teacher):
+    grid = np.zeros((30, 70), dtype=np.int8)
+    grid[0:22, 20:24] = 100
+    grid[8:30, 45:49] = 100
+    occ = OccupancyMap(grid, 0.1, (3.0, -2.0))
+    blocking = BlockingConfig(robot_radius_m=0.1)
+    planner = ExpertPlanner(occ, blocking, CONFIGS[teacher])
+    start, goal = np.array([3.5, -1.5]), np.array([9.5, -1.2])
+    result = planner.plan(start, goal, seed=3)
+    assert result.ok, result.message
+    assert path_is_free_m(occ, result.path_m, blocking)
+    assert (result.path_m[:, 0] >= 3.0).all() and (result.path_m[:, 0] <= 10.0).all()
+
+
+def test_iteration_budget_gives_no_solution_independent_of_time(env, queries):
+    starts, goals = queries
+    planner = ExpertPlanner(env.occupancy, config=ExpertConfig(max_iterations=1))
+    result = planner.plan(starts[0], goals[0], seed=0)
+    assert result.status == ExpertStatus.NO_SOLUTION
+
+
+def test_shortest_clearance_keeps_its_margin_and_is_consistent(env):
+    cfg = CONFIGS[Teacher.SHORTEST_CLEARANCE]
+    planner = ExpertPlanner(env.occupancy, config=cfg)
+    margin = BlockingConfig(robot_radius_m=cfg.clearance_m)
+    start, goal = np.array([-0.75, 0.75]), np.array([0.75, -0.75])
+    path = planner.plan(start, goal, seed=0).path_m
+    assert path_is_free_m(env.occupancy, path, margin)
+    nudged = planner.plan(start + 0.01, goal - 0.01, seed=123).path_m
+    gap = np.linalg.norm(resample_path(nudged, 32) - resample_path(path, 32), axis=1)
+    assert gap.mean() < 0.03  # the same route (RRT's routes differ by ~0.1-0.3 m here)
+
+
+def test_omplside_checker_is_conservative_wrt_exact_check():
+    rng = np.random.default_rng(1)
+    for _ in range(40):
+        rows, cols = rng.integers(3, 10, 2)
+        mask = rng.random((rows, cols)) < 0.25
+        checker = _ExactChecker(mask, 1.0, (0.0, 0.0))
+        v = rng.uniform(0, 1, (300, 4)) * np.array([cols, rows, cols, rows])
+        kind = rng.integers(0, 3, (300, 4))  # snap some coordinates to lines / half cells
+        v = np.where(kind == 0, np.round(v), np.where(kind == 1, np.round(2 * v) / 2, v))
+        exact = segments_blocked(mask, v[:, :2], v[:, 2:])
+        mine = np.array([checker.segment_blocked(*row) for row in v])
+        assert not (exact & ~mine).any()  # never accepts what the exact check rejects
+        assert (exact == mine).mean() > 0.99
+
+
+@pytest.mark.parametrize("kwargs", [dict(teacher="nope"), dict(time_limit_s=0.0),
+                                    dict(clearance_m=-0.1), dict(max_iterations=0),
+                                    dict(goal_bias=1.5), dict(bspline_steps=-1),
+                                    dict(planner_range_m=float("nan"))])
+def test_config_validation(kwargs):
+    with pytest.raises(ValueError):
+        ExpertConfig(**kwargs)
+
+
+def test_teacher_accepts_its_string_value():
+    assert ExpertConfig(teacher="rrt_connect").teacher is Teacher.RRT_CONNECT
