@@ -1,6 +1,7 @@
 """Every conversion between ROS messages and lstm_planner_core types lives in this module.
 
-The nodes stay thin: they receive a message, convert it here (getting a core object or a
+The dataset-builder's conversions import the core's dataset module lazily, so the planner node
+does not load the dataset stack. The nodes stay thin: they receive a message, convert it here (getting a core object or a
 :class:`ConversionError` with a one-line reason), call the core, and convert the answer back
 here. Nothing in this module keeps state.
 
@@ -14,14 +15,20 @@ from __future__ import annotations
 import array
 import math
 from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 from builtin_interfaces.msg import Duration, Time
 from geometry_msgs.msg import Pose, PoseStamped, PoseWithCovarianceStamped, Quaternion
 from lstm_planner_core.occupancy_map import MapError, OccupancyMap
 from lstm_planner_core.planner_types import PlanResult, PlanStatus
+from lstm_planner_msgs.action import BuildDataset
 from lstm_planner_msgs.srv import PlanPath
 from nav_msgs.msg import MapMetaData, OccupancyGrid, Path
+
+if TYPE_CHECKING:  # the dataset stack (OMPL) is imported only by the builder's conversions
+    from lstm_planner_core.dataset import BuildProgress, BuildSummary, DatasetConfig
 
 # The frame a map with an empty header.frame_id is taken to be in.
 DEFAULT_MAP_FRAME = "map"
@@ -308,3 +315,64 @@ def error_response(code: int, message: str, frame_id: str, stamp: Time,
     out.source = ""
     out.path = path_to_msg(np.zeros((0, 2)), frame_id, stamp)
     return out
+
+
+# --- dataset building ----------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class DatasetBuildRequest:
+    """The typed form of a BuildDataset goal.
+
+    Attributes:
+        output_dir: the dataset directory.
+        config: the core's build configuration.
+        num_random_maps: random maps to build on; 0 means the maps received on ``map``.
+    """
+
+    output_dir: str
+    config: "DatasetConfig"
+    num_random_maps: int
+
+
+def dataset_request_from_goal(goal: BuildDataset.Goal) -> DatasetBuildRequest:
+    """Validate a BuildDataset goal into a core build configuration (as the CLI builds it).
+
+    Raises:
+        ConversionError: empty output_dir, unknown teacher, or a value the core rejects.
+    """
+    from lstm_planner_core.dataset import DatasetConfig
+    from lstm_planner_core.expert import ExpertConfig, Teacher, default_clearance_m
+    output_dir = goal.output_dir.strip()
+    if not output_dir:
+        raise ConversionError("output_dir is empty")
+    try:
+        teacher = Teacher(goal.teacher.strip() or Teacher.RRT_PAPER.value)
+    except ValueError as exc:
+        names = ", ".join(t.value for t in Teacher)
+        raise ConversionError(f"unknown teacher {goal.teacher!r} (one of {names})") from exc
+    try:
+        expert = ExpertConfig(teacher=teacher, clearance_m=default_clearance_m(teacher))
+        config = DatasetConfig(pairs_per_map=int(goal.pairs_per_map), expert=expert,
+                               seed=int(goal.seed), workers=int(goal.workers))
+    except (TypeError, ValueError) as exc:
+        raise ConversionError(str(exc)) from exc
+    return DatasetBuildRequest(output_dir, config, int(goal.num_random_maps))
+
+
+def progress_to_feedback(progress: "BuildProgress") -> BuildDataset.Feedback:
+    """BuildDataset feedback of a core BuildProgress (eta -1 while unknown)."""
+    eta = float(progress.eta_s)
+    return BuildDataset.Feedback(
+        maps_done=int(progress.maps_done), maps_total=int(progress.maps_total),
+        paths_done=int(progress.paths_done),
+        paths_per_second=float(progress.paths_per_second) if math.isfinite(
+            progress.paths_per_second) else 0.0,
+        eta_seconds=eta if math.isfinite(eta) else -1.0)
+
+
+def summary_to_result(summary: "BuildSummary") -> BuildDataset.Result:
+    """BuildDataset result of a core BuildSummary."""
+    return BuildDataset.Result(success=bool(summary.ok), maps=int(summary.maps),
+                               paths_attempted=int(summary.paths_attempted),
+                               paths_kept=int(summary.paths_kept),
+                               dataset_path=str(summary.output_dir), message=summary.message)
