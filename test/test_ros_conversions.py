@@ -138,3 +138,37 @@ def test_plan_result_to_response():
     assert len(resp.path.poses) == 0 and resp.source == ""
     err = conv.error_response(R.NO_MAP, "no map", "map", Time(sec=1))
     assert err.error_code == R.NO_MAP and len(err.path.poses) == 0
+
+
+def test_float32_resolution_is_read_as_the_decimal_meant():
+    occ = conv.occupancy_map_from_msg(_grid_msg(width=100, height=100, resolution=0.02,
+                                                origin=(-1.0, -1.0)))
+    assert occ.resolution_m == 0.02 and occ.extent_m[1] == 1.0
+
+
+def test_dataset_goal_feedback_and_result_conversions(tmp_path):
+    from lstm_planner_core.dataset import BuildProgress, BuildSummary
+    from lstm_planner_core.expert import Teacher
+    from lstm_planner_msgs.action import BuildDataset
+    goal = BuildDataset.Goal(output_dir=str(tmp_path), num_random_maps=3, pairs_per_map=7,
+                             teacher="", seed=5, workers=2)
+    req = conv.dataset_request_from_goal(goal)
+    assert req.output_dir == str(tmp_path) and req.num_random_maps == 3
+    assert req.config.pairs_per_map == 7 and req.config.seed == 5 and req.config.workers == 2
+    assert req.config.expert.teacher is Teacher.RRT_PAPER
+    goal.teacher = "shortest_clearance"
+    assert conv.dataset_request_from_goal(goal).config.expert.teacher is \
+        Teacher.SHORTEST_CLEARANCE
+    for field, value, needle in (("teacher", "nope", "unknown teacher"),
+                                 ("output_dir", "  ", "output_dir"),
+                                 ("pairs_per_map", 0, "pairs_per_map")):
+        bad = BuildDataset.Goal(output_dir=str(tmp_path))
+        setattr(bad, field, value)
+        with pytest.raises(ConversionError, match=needle):
+            conv.dataset_request_from_goal(bad)
+    fb = conv.progress_to_feedback(BuildProgress(1, 3, 40, 12.5, math.inf))
+    assert (fb.maps_done, fb.maps_total, fb.paths_done) == (1, 3, 40)
+    assert fb.paths_per_second == 12.5 and fb.eta_seconds == -1.0
+    res = conv.summary_to_result(BuildSummary(True, False, 3, 21, 18, 18 / 21, tmp_path, "ok"))
+    assert res.success and res.maps == 3 and res.paths_attempted == 21 and res.paths_kept == 18
+    assert res.dataset_path == str(tmp_path) and res.message == "ok"

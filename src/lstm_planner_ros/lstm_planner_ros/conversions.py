@@ -1,9 +1,9 @@
 """Every conversion between ROS messages and lstm_planner_core types lives in this module.
 
-The dataset-builder's conversions import the core's dataset module lazily, so the planner node
-does not load the dataset stack. The nodes stay thin: they receive a message, convert it here (getting a core object or a
+The nodes stay thin: they receive a message, convert it here (getting a core object or a
 :class:`ConversionError` with a one-line reason), call the core, and convert the answer back
-here. Nothing in this module keeps state.
+here. Nothing in this module keeps state. The dataset-builder's conversions import the core's
+dataset module lazily, so the planner node does not load the dataset stack.
 
 Conventions (REP 103, nav_msgs/OccupancyGrid): grid row 0 is the smallest y, data is row-major
 ``[height, width]``; the map origin is the world pose of the corner of cell (0, 0) and must
@@ -330,7 +330,7 @@ class DatasetBuildRequest:
     """
 
     output_dir: str
-    config: "DatasetConfig"
+    config: DatasetConfig
     num_random_maps: int
 
 
@@ -359,7 +359,7 @@ def dataset_request_from_goal(goal: BuildDataset.Goal) -> DatasetBuildRequest:
     return DatasetBuildRequest(output_dir, config, int(goal.num_random_maps))
 
 
-def progress_to_feedback(progress: "BuildProgress") -> BuildDataset.Feedback:
+def progress_to_feedback(progress: BuildProgress) -> BuildDataset.Feedback:
     """BuildDataset feedback of a core BuildProgress (eta -1 while unknown)."""
     eta = float(progress.eta_s)
     return BuildDataset.Feedback(
@@ -370,7 +370,7 @@ def progress_to_feedback(progress: "BuildProgress") -> BuildDataset.Feedback:
         eta_seconds=eta if math.isfinite(eta) else -1.0)
 
 
-def summary_to_result(summary: "BuildSummary") -> BuildDataset.Result:
+def summary_to_result(summary: BuildSummary) -> BuildDataset.Result:
     """BuildDataset result of a core BuildSummary."""
     return BuildDataset.Result(success=bool(summary.ok), maps=int(summary.maps),
                                paths_attempted=int(summary.paths_attempted),

@@ -1,0 +1,69 @@
+"""planner_node parameters: declared defaults, the installed YAML, validation reasons (no DDS)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+import yaml
+from lstm_planner_core.planner import PlannerConfig
+
+from lstm_planner_ros.parameters import (PLANNER_PARAMETERS, default_model_path,
+                                         default_values, planner_settings_from_values)
+
+YAML = Path(__file__).resolve().parents[1] / "src" / "lstm_planner_ros" / "config" / \
+    "planner.yaml"
+
+
+def test_yaml_lists_every_parameter_with_the_declared_default():
+    values = yaml.safe_load(YAML.read_text())["planner_node"]["ros__parameters"]
+    assert set(values) == {spec.name for spec in PLANNER_PARAMETERS}
+    defaults = default_values()
+    for name, value in values.items():
+        assert value == defaults[name] and type(value) is type(defaults[name]), name
+
+
+def test_defaults_build_the_core_default_config():
+    settings = planner_settings_from_values(default_values())
+    assert settings.planner == PlannerConfig()
+    assert settings.model_path == default_model_path()
+    assert "share" in settings.model_path or "models" in settings.model_path
+    assert settings.default_start_xy == (-0.75, 0.75)
+
+
+@pytest.mark.parametrize("name, value, needle", [
+    ("goal_tolerance", 0.0, "goal_tolerance"),
+    ("goal_tolerance", float("nan"), "goal_tolerance"),
+    ("max_recall_steps", 0, "max_recall_steps"),
+    ("robot_radius", -0.1, "robot_radius"),
+    ("occupied_threshold", 101, "occupied_threshold"),
+    ("repair_time_budget", 0.0, "repair_time_budget"),
+    ("device", "tpu", "device"),
+    ("default_start", [1.0], "default_start"),
+])
+def test_invalid_values_are_rejected_with_a_reason(name, value, needle):
+    values = dict(default_values(), **{name: value})
+    with pytest.raises(ValueError, match=needle):
+        planner_settings_from_values(values)
+
+
+def test_values_reach_the_core_config():
+    values = dict(default_values(), goal_tolerance=0.1, max_recall_steps=7, robot_radius=0.03,
+                  occupied_threshold=50, unknown_is_obstacle=False, repair_enabled=False,
+                  repair_time_budget=0.25, use_default_start=False, model_path="/m")
+    s = planner_settings_from_values(values)
+    assert (s.planner.goal_tolerance_m, s.planner.max_recall_steps) == (0.1, 7)
+    assert s.planner.blocking.robot_radius_m == 0.03
+    assert s.planner.blocking.occupied_threshold == 50
+    assert not s.planner.blocking.unknown_is_obstacle and not s.planner.repair
+    assert s.planner.repair_time_budget_s == 0.25
+    assert s.default_start_xy is None and s.model_path == "/m"
+
+
+def test_descriptors_carry_type_description_and_ranges():
+    for spec in PLANNER_PARAMETERS:
+        desc = spec.descriptor()
+        assert desc.name == spec.name and desc.type == spec.type and desc.description
+    by_name = {spec.name: spec.descriptor() for spec in PLANNER_PARAMETERS}
+    assert by_name["occupied_threshold"].integer_range[0].to_value == 100
+    assert by_name["model_path"].read_only and by_name["device"].read_only
