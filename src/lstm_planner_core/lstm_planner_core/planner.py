@@ -9,8 +9,10 @@
 2. The network stage (a :class:`PathProposer`; the real one recalls with the CAE + LSTM in the
    network frame of :mod:`lstm_planner_core.frames`) proposes a path in world metres.
 3. The proposal, pinned to the exact start and goal, is checked on the *full-resolution* map as
-   given, with the exact closed-square rule of :mod:`lstm_planner_core.collision`.
-   Free: source NETWORK (vertices pruned by exact checks when ``shortcut`` is on).
+   given, with the exact closed-square rule of :mod:`lstm_planner_core.collision`, in two
+   tiers with that rule's verdict: the expert's conservative cell walk clears most segments in
+   microseconds, and the exact check decides every segment it flags.
+   Free: source NETWORK (vertices pruned by checked shortcuts when ``shortcut`` is on).
 4. Otherwise, with repair on, every colliding stretch is replaced by an RRT-Connect path
    (:mod:`lstm_planner_core.expert`) between the nearest valid nodes around it, within
    ``repair_time_budget_s`` for all stretches together, and the result is shortcut: source
