@@ -70,8 +70,9 @@ class Provenance:
             command=command if command is not None else " ".join(sys.argv),
             train_config=dict(train_config or {}),
             created_unix_s=time.time(),
-            versions={"torch": torch.__version__, "python": platform.python_version(),
-                      "platform": platform.platform()})
+            versions={"torch": str(torch.__version__),
+                      "python": str(platform.python_version()),
+                      "platform": str(platform.platform())})
 
 
 @dataclass(frozen=True, eq=False)

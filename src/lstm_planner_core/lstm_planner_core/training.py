@@ -343,6 +343,14 @@ def _optimizer_and_schedule(params: Any, lr: float, epochs: int, schedule: str,
     return opt, torch.optim.lr_scheduler.LambdaLR(opt, lam)
 
 
+def _restart_schedule(sched: Any, epoch: int) -> None:
+    """Put a LambdaLR at ``epoch`` of *this* run's schedule (the resumed run may have another
+    epoch count than the one that wrote the checkpoint)."""
+    sched.last_epoch = epoch
+    for group, base, lam in zip(sched.optimizer.param_groups, sched.base_lrs, sched.lr_lambdas):
+        group["lr"] = base * lam(epoch)
+
+
 def _resume_state(resume_path: str | Path | None, kind: str) -> dict[str, Any] | None:
     if resume_path is None:
         return None
@@ -414,6 +422,7 @@ def train_cae(config: CAETrainConfig, out_dir: str | Path, resume: str | Path | 
         history = list(state["resume"]["history"])
         best = dict(state["resume"]["best"])
         start_epoch = int(state["resume"]["epoch"]) + 1
+        _restart_schedule(sched, start_epoch)
     train_dict = train_config_to_dict(config)
     for epoch in range(start_epoch, config.epochs):
         model.train()
@@ -428,7 +437,7 @@ def train_cae(config: CAETrainConfig, out_dir: str | Path, resume: str | Path | 
             opt.zero_grad(set_to_none=True)
             loss.backward()
             opt.step()
-            total += float(loss) * x.shape[0]
+            total += float(loss.detach()) * x.shape[0]
             count += x.shape[0]
         sched.step()
         model.eval()
@@ -741,10 +750,10 @@ def train_lstm(samples: Sequence[MapSamplesLike], cae_checkpoint: dict[str, Any]
     if state is not None:
         lstm.load_state_dict(state["state_dict"])
         opt.load_state_dict(state["resume"]["optimizer"])
-        sched.load_state_dict(state["resume"]["scheduler"])
         history = list(state["resume"]["history"])
         best = dict(state["resume"]["best"])
         start_epoch = int(state["resume"]["epoch"]) + 1
+        _restart_schedule(sched, start_epoch)
     train_dict = train_config_to_dict(config)
     n = data.paths.shape[0]
     for epoch in range(start_epoch, config.epochs):
@@ -779,8 +788,8 @@ def train_lstm(samples: Sequence[MapSamplesLike], cae_checkpoint: dict[str, Any]
         if is_best:
             best = dict(row)
         provenance = Provenance.now(train_dict, command)
-        resume_state = {"optimizer": opt.state_dict(), "scheduler": sched.state_dict(),
-                        "epoch": epoch, "history": history, "best": best}
+        resume_state = {"optimizer": opt.state_dict(), "epoch": epoch, "history": history,
+                        "best": best}
         save_checkpoint(lstm_checkpoint_dict(lstm, cae_checkpoint, row, data_manifest,
                                              provenance, resume_state), out / LAST_FILE)
         if is_best:

@@ -1,0 +1,163 @@
+"""Training: overfitting, closed loop, mirror augmentation, collision term, resume, CLI."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+import torch
+
+from lstm_fixtures import (TINY_RESIDUAL, fake_samples, tiny_cae_checkpoint, tiny_config)
+from lstm_planner_core import cli
+from lstm_planner_core.checkpoint import CheckpointError, load_model, read_checkpoint
+from lstm_planner_core.collision import segments_blocked
+from lstm_planner_core.environments import GOAL_REGION, START_REGION, generate_environment
+from lstm_planner_core.networks import CAE, CAEConfig, ConfigError, PathLSTM
+from lstm_planner_core.training import (CAETrainConfig, LSTMTrainConfig, _collision_term,
+                                        clearance_field, load_recipe, lstm_loss, mirror_image,
+                                        mirror_points, prepare_lstm_data, train_cae,
+                                        train_lstm)
+
+torch.set_num_threads(1)
+
+
+def _cells(points_net):
+    """Network coordinates -> cell coordinates of the 100x100 network image."""
+    return (np.asarray(points_net) + 1.0) / 0.02
+
+
+def test_lstm_overfits_one_small_batch():
+    samples = fake_samples(n=12)
+    config = tiny_config(model=TINY_RESIDUAL)
+    data = prepare_lstm_data(samples, CAE().eval(), config)
+    torch.manual_seed(0)
+    lstm = PathLSTM(TINY_RESIDUAL)
+    opt = torch.optim.Adam(lstm.parameters(), lr=1e-2)
+    idx = torch.arange(data.paths.shape[0])
+    first = None
+    for _ in range(150):
+        loss, _ = lstm_loss(lstm, data, idx, config, 0.0, None)
+        first = float(loss.detach()) if first is None else first
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    assert float(loss.detach()) < first / 20
+
+
+def test_mirror_keeps_regions_and_collisions_exact():
+    env = generate_environment(7)
+    image = env.image()                                  # paper map: network frame = world
+    mirrored = mirror_image(image)
+    rng = np.random.default_rng(0)
+    # Cs and Cg map onto themselves
+    for region in (START_REGION, GOAL_REGION):
+        p = mirror_points(region.sample(rng, 200))
+        assert ((p[:, 0] >= region.x_min) & (p[:, 0] <= region.x_max)
+                & (p[:, 1] >= region.y_min) & (p[:, 1] <= region.y_max)).all()
+    # every segment collides on the mirrored map iff it collides on the original
+    a, b = rng.uniform(-1, 1, (3000, 2)), rng.uniform(-1, 1, (3000, 2))
+    hit = segments_blocked(image > 0.5, _cells(a), _cells(b))
+    hit_m = segments_blocked(mirrored > 0.5, _cells(mirror_points(a)), _cells(mirror_points(b)))
+    assert hit.any() and (~hit).any()
+    np.testing.assert_array_equal(hit, hit_m)
+    np.testing.assert_array_equal(mirror_image(mirrored), image)          # an involution
+
+
+def test_mirrored_training_paths_are_collision_free():
+    samples = fake_samples(n=20)
+    data = prepare_lstm_data(samples, CAE().eval(), tiny_config(mirror_augment=True))
+    n_maps = len(samples)
+    assert data.images.shape[0] == 2 * n_maps
+    for i in range(data.paths.shape[0]):
+        m = int(data.map_index[i])
+        path = data.paths[i, :int(data.lengths[i])].numpy()
+        blocked = data.images[m] > 0.5
+        assert not segments_blocked(blocked, _cells(path[:-1]), _cells(path[1:])).any()
+    assert int((data.map_index >= n_maps).sum()) == int((data.map_index < n_maps).sum())
+
+
+def test_collision_term_penalises_paths_through_obstacles():
+    image = np.zeros((100, 100), np.float32)
+    image[40:60, 40:60] = 1.0                            # box [-0.2, 0.2]^2
+    fields = torch.from_numpy(clearance_field(image))[None, None]
+    assert float(fields[0, 0, 50, 50]) < 0 < float(fields[0, 0, 10, 10])
+    mask = torch.ones(1, 2, dtype=torch.bool)
+    through = torch.tensor([[[0.0, 0.0], [0.8, -0.8]]])
+    around = torch.tensor([[[-0.8, -0.8], [0.8, -0.8]]])
+    start = torch.tensor([[-0.8, 0.8]])
+    assert float(_collision_term(through, start, mask, fields, 0.0, 8)) > 0.01
+    assert float(_collision_term(around, start, mask, fields, 0.0, 8)) == 0.0
+
+
+def test_train_lstm_writes_a_loadable_run_and_resumes_identically(tmp_path):
+    samples = fake_samples(n=30)
+    cae = tiny_cae_checkpoint()
+    config = tiny_config(epochs=2, model=TINY_RESIDUAL, teacher_forcing_start=0.5,
+                         teacher_forcing_epochs=2, feedback_noise_std=0.01,
+                         mirror_augment=True, collision_weight=0.5, extra_goal_steps=1,
+                         lr_schedule="cosine", grad_clip=1.0)
+    full = train_lstm(samples, cae, config, tmp_path / "full", data_manifest="m1",
+                      progress=False, command="test")
+    assert len(full.history) == 2
+    for key in ("val_node_error", "val_free_rate", "train_node_mse", "train_collision"):
+        assert key in full.history[-1]
+    for name in ("model.pt", "last.pt", "learning_curve.csv", "learning_curve.png"):
+        assert (tmp_path / "full" / name).is_file()
+    model = load_model(tmp_path / "full")
+    assert model.data_manifest == "m1" and model.lstm.config == TINY_RESIDUAL
+    assert model.provenance.train_config["mirror_augment"] is True
+
+    one = dataclasses.replace(config, epochs=1)
+    train_lstm(samples, cae, one, tmp_path / "part", data_manifest="m1", progress=False)
+    resumed = train_lstm(samples, cae, config, tmp_path / "part",
+                         resume=tmp_path / "part" / "last.pt", data_manifest="m1",
+                         progress=False)
+    assert [h["epoch"] for h in resumed.history] == [1, 2]
+    a = read_checkpoint(tmp_path / "full" / "last.pt")["state_dict"]
+    b = read_checkpoint(tmp_path / "part" / "last.pt")["state_dict"]
+    assert all(torch.equal(a[k], b[k]) for k in a)
+    with pytest.raises(CheckpointError, match="trained on data"):
+        train_lstm(samples, cae, config, tmp_path / "part",
+                   resume=tmp_path / "part" / "last.pt", data_manifest="other", progress=False)
+
+
+def test_train_cae_on_given_images(tmp_path):
+    images = np.stack([generate_environment(100 + i).image() for i in range(24)])
+    config = CAETrainConfig(model=CAEConfig(output_activation="linear"), num_images=20,
+                            val_images=4, epochs=2, batch_size=8, num_threads=1)
+    res = train_cae(config, tmp_path, images=images, progress=False)
+    assert len(res.history) == 2 and res.history[-1]["val_mse"] < res.history[0]["train_mse"]
+    for name in ("model.pt", "last.pt", "learning_curve.csv", "learning_curve.png",
+                 "reconstructions.png"):
+        assert (tmp_path / name).is_file()
+    assert read_checkpoint(tmp_path / "model.pt", kind="cae")["config"]["output_activation"] \
+        == "linear"
+
+
+def test_recipes_parse_and_reject_unknown_keys(tmp_path):
+    paper = load_recipe("models/configs/paper.yaml")
+    assert paper.lstm.model.hidden_size == 120 and paper.lstm.batch_size == 200
+    assert paper.cae.model.strides == (1, 3, 5) and paper.lstm.teacher_forcing_start == 0.0
+    assert paper.lstm == dataclasses.replace(LSTMTrainConfig(), epochs=paper.lstm.epochs)
+    improved = load_recipe("models/configs/improved.yaml")
+    assert improved.lstm.mirror_augment and improved.lstm.model.output_mode == "residual"
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("lstm:\n  epochz: 3\n")
+    with pytest.raises(ConfigError, match="epochz"):
+        load_recipe(bad)
+    with pytest.raises(ConfigError):
+        LSTMTrainConfig(lr_schedule="step")
+
+
+def test_cli_train_cae(tmp_path, capsys):
+    recipe = tmp_path / "tiny.yaml"
+    recipe.write_text("cae:\n  num_images: 8\n  val_images: 2\n  epochs: 1\n  batch_size: 4\n"
+                      "  num_threads: 1\n")
+    code = cli.main(["train", "cae", "--config", str(recipe), "--out", str(tmp_path / "run"),
+                     "--no-progress"])
+    assert code == 0 and (tmp_path / "run" / "model.pt").is_file()
+    assert (tmp_path / "run" / "recipe.yaml").is_file()
+    assert "CAE: best val MSE" in capsys.readouterr().out
+    assert cli.main(["train", "lstm", "--data", str(tmp_path / "nodata"), "--out",
+                     str(tmp_path / "x")]) == 2
