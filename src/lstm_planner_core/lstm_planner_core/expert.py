@@ -48,7 +48,7 @@ import numpy as np
 from scipy import ndimage, sparse
 from scipy.sparse import csgraph
 
-from lstm_planner_core.collision import points_blocked, polyline_blocked, segments_blocked
+from lstm_planner_core.collision import points_blocked, polyline_blocked
 from lstm_planner_core.occupancy_map import BlockingConfig, OccupancyMap
 
 import ompl.base as ob  # noqa: E402  (the one OMPL import of the project)
@@ -586,6 +586,7 @@ class ExpertPlanner:
         """
         cells = self.occupancy.world_to_cell(points_m)
         in_zone = polyline_blocked(self._margin.blocked, cells)
+        cell_list = [(float(x), float(y)) for x, y in cells]
         out: list[np.ndarray] = [points_m[:1]]
         start = 0
         n_seg = len(in_zone)
@@ -593,28 +594,31 @@ class ExpertPlanner:
             stop = start
             while stop + 1 < n_seg and in_zone[stop + 1] == in_zone[start]:
                 stop += 1
-            mask = self._true.blocked if in_zone[start] else self._margin.blocked
-            run = _pull_run(mask, cells[start:stop + 2])
+            checker = self._true.checker if in_zone[start] else self._margin.checker
+            run = _pull_run(checker, cell_list[start:stop + 2])
             out.append(points_m[start:stop + 2][run[1:]])
             start = stop + 1
         return np.concatenate(out, axis=0)
 
 
-def _pull_run(blocked: np.ndarray, cells: np.ndarray) -> np.ndarray:
-    """Indices of the vertices greedy string pulling keeps of a free polyline ``[T, 2]``
-    (cell coords): from each kept vertex, jump to the farthest vertex in straight view."""
+def _pull_run(checker: _ExactChecker, cells: list[tuple[float, float]]) -> list[int]:
+    """Indices of the vertices greedy string pulling keeps of a free polyline (cell coords):
+    from each kept vertex, go on while the next vertex is still in straight view.
+
+    The checker is conservative, so every kept segment is free by the exact check; the
+    polyline's own segments are taken as they are (they are free by construction).
+    """
     keep = [0]
     i = 0
     last = len(cells) - 1
     while i < last:
-        ahead = np.arange(i + 1, last + 1)
-        hit = segments_blocked(blocked, np.broadcast_to(cells[i], (len(ahead), 2)),
-                               cells[ahead])
-        visible = np.flatnonzero(~hit)
-        j = int(ahead[visible[-1]]) if visible.size else i + 1
+        j = i + 1
+        x0, y0 = cells[i]
+        while j < last and not checker.segment_blocked(x0, y0, *cells[j + 1]):
+            j += 1
         keep.append(j)
         i = j
-    return np.asarray(keep, dtype=np.intp)
+    return keep
 
 
 def _pin_endpoints(points_m: np.ndarray, start: np.ndarray, goal: np.ndarray) -> np.ndarray:
