@@ -552,7 +552,7 @@ class _Build:
                 self.entries[task.index] = adopted
             else:
                 path.unlink()  # corrupt or foreign: rebuild it
-        for stale in self.output_dir.glob(".shard_*.tmp-*"):
+        for stale in self.output_dir.glob(".*.tmp-*"):
             stale.unlink(missing_ok=True)
 
     def start_bar(self) -> None:
