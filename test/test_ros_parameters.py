@@ -67,3 +67,18 @@ def test_descriptors_carry_type_description_and_ranges():
     by_name = {spec.name: spec.descriptor() for spec in PLANNER_PARAMETERS}
     assert by_name["occupied_threshold"].integer_range[0].to_value == 100
     assert by_name["model_path"].read_only and by_name["device"].read_only
+
+
+def test_default_model_prefers_a_shipped_model_with_a_checkpoint(tmp_path, monkeypatch):
+    from lstm_planner_core.checkpoint import MODEL_FILE as CORE_MODEL_FILE
+
+    from lstm_planner_ros import parameters
+    assert parameters.MODEL_FILE == CORE_MODEL_FILE
+    share = tmp_path / "share"
+    monkeypatch.setattr(parameters, "share_dir", lambda: share)
+    assert default_model_path() == str(share / "models" / "paper")  # nothing installed
+    (share / "models" / "general").mkdir(parents=True)
+    (share / "models" / "paper").mkdir(parents=True)
+    assert default_model_path() == str(share / "models" / "general")
+    (share / "models" / "paper" / "model.pt").write_bytes(b"x")
+    assert default_model_path() == str(share / "models" / "paper")

@@ -24,6 +24,8 @@ from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescr
 PACKAGE = "lstm_planner_ros"
 # Shipped models installed in share/lstm_planner_ros/models/, most general first.
 SHIPPED_MODEL_NAMES = ("general", "paper")
+# The checkpoint file inside a model directory (lstm_planner_core.checkpoint.MODEL_FILE).
+MODEL_FILE = "model.pt"
 
 
 @dataclass(frozen=True)
@@ -127,17 +129,17 @@ def share_dir() -> Path | None:
 
 
 def default_model_path() -> str:
-    """The shipped model installed in share/ (the first of SHIPPED_MODEL_NAMES that exists).
-
-    When none is installed, the path where the first would be (so the start-up error says
-    where it looked).
-    """
+    """The shipped model installed in share/: the first of SHIPPED_MODEL_NAMES holding a
+    model.pt, else the first that exists, else where the last would be (so the start-up error
+    says where it looked)."""
     share = share_dir()
     models = (share if share is not None else Path("share") / PACKAGE) / "models"
-    for name in SHIPPED_MODEL_NAMES:
-        if (models / name).is_dir():
-            return str(models / name)
-    return str(models / SHIPPED_MODEL_NAMES[-1])
+    candidates = [models / name for name in SHIPPED_MODEL_NAMES]
+    for test in (lambda p: (p / MODEL_FILE).is_file(), Path.is_dir):
+        for path in candidates:
+            if test(path):
+                return str(path)
+    return str(candidates[-1])
 
 
 def default_values() -> dict[str, Any]:

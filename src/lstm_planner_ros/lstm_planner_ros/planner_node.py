@@ -42,6 +42,8 @@ from lstm_planner_ros.parameters import (PLANNER_PARAMETERS, PlannerNodeSettings
 from lstm_planner_ros.qos import MAP_QOS, PLAN_QOS, POSE_QOS
 
 NODE_NAME = "planner_node"
+# Edge (cells) of the empty map planned on once at start-up.
+WARM_UP_CELLS = 100
 
 class StartupError(RuntimeError):
     """The node cannot start (invalid parameters, missing or corrupt model)."""
@@ -143,7 +145,16 @@ class PlannerNode(Node):
                                "Set the model_path parameter to a model directory (holding "
                                "model.pt), or rebuild to install the shipped model.") from exc
         self.get_logger().info(f"loaded model {settings.model_path}")
+        self._warm_up(planner)
         return planner
+
+    def _warm_up(self, planner: LearnedPlanner) -> None:
+        """Plan once on an empty map, so the first real goal does not pay torch's start-up."""
+        grid = np.zeros((WARM_UP_CELLS, WARM_UP_CELLS), dtype=np.int8)
+        occupancy = OccupancyMap(grid, 2.0 / WARM_UP_CELLS, (-1.0, -1.0))
+        result = planner.plan(occupancy, np.array([-0.5, -0.5]), np.array([0.5, 0.5]))
+        self.get_logger().debug(f"warm-up plan: {result.status.name} in "
+                                f"{1e3 * result.planning_time_s:.0f} ms")
 
     @property
     def config(self) -> PlannerConfig:
