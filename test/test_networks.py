@@ -102,7 +102,7 @@ def test_cae_overfits_one_small_batch():
         opt.zero_grad()
         loss.backward()
         opt.step()
-    assert float(loss) < first / 3
+    assert float(loss.detach()) < first / 3
 
 
 def _tiny_lstm_dict():

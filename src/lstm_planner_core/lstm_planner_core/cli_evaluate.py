@@ -43,7 +43,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         p.add_argument("--goal-threshold", type=float, help="recall stop distance "
                        "(network units; default: the model's training setting)")
         p.add_argument("--max-steps", type=int, help="recall step limit (default: model's)")
-        p.add_argument("--threads", type=int, default=2, help="torch / BLAS threads")
+        p.add_argument("--threads", type=int, default=1,
+                       help="torch threads (1 is fastest for recall on a shared machine)")
 
     t3 = sub.add_parser("table3", help="success rate per trained map (Table 3)",
                         formatter_class=argparse.ArgumentDefaultsHelpFormatter)

@@ -636,7 +636,8 @@ def _collision_term(pred: torch.Tensor, starts: torch.Tensor, mask: torch.Tensor
 
 
 def lstm_loss(lstm: PathLSTM, data: LSTMData, idx: torch.Tensor, config: LSTMTrainConfig,
-              tf_prob: float, gen: torch.Generator | None) -> tuple[torch.Tensor, dict[str, float]]:
+              tf_prob: float, gen: torch.Generator | None
+              ) -> tuple[torch.Tensor, dict[str, float]]:
     """Closed-loop loss of the training paths ``idx``: accumulated squared node error (+ terms).
 
     Returns the loss and its parts (``node_mse``, ``collision``).
