@@ -57,6 +57,8 @@ def main() -> int:
     parser.add_argument("--maps", type=int, default=4, help="paper maps used (default 4)")
     parser.add_argument("--star-pairs", type=int, default=20,
                         help="pairs per map for rrt_star, which is slow (default 20)")
+    parser.add_argument("--scaling-pairs", type=int, default=500,
+                        help="pairs per map of the 1 vs 2 worker rrt_paper runs (default 500)")
     parser.add_argument("--teachers", default=",".join(t.value for t in Teacher))
     args = parser.parse_args()
     maps = read_map_dir(ROOT / "models" / "paper" / "maps")[:args.maps]
@@ -64,18 +66,18 @@ def main() -> int:
           "second (user+sys, workers included)")
     print(f"{'teacher':20s} {'workers':>7s} {'paths':>6s} {'wall s':>7s} {'paths/s':>8s} "
           f"{'paths/s/core':>12s} {'kept %':>7s}")
-    rows = [(Teacher(t), 1) for t in args.teachers.split(",")]
-    rows.append((Teacher.RRT_PAPER, 2))
+    rows = [(Teacher(t), 1, args.star_pairs if t == "rrt_star" else args.pairs)
+            for t in args.teachers.split(",") if t]
+    rows += [(Teacher.RRT_PAPER, 1, args.scaling_pairs), (Teacher.RRT_PAPER, 2, args.scaling_pairs)]
     base = None
-    for teacher, workers in rows:
-        pairs = args.star_pairs if teacher == Teacher.RRT_STAR else args.pairs
+    for index, (teacher, workers, pairs) in enumerate(rows):
         r = run(teacher, maps, pairs, workers)
         rate = r["solved"] / r["wall_s"]
         per_core = r["solved"] / r["cpu_s"]
         print(f"{teacher.value:20s} {workers:7d} {r['solved']:6d} {r['wall_s']:7.2f} "
               f"{rate:8.1f} {per_core:12.1f} {100 * r['kept'] / r['attempted']:7.1f}",
               flush=True)
-        if teacher == Teacher.RRT_PAPER:
+        if index >= len(rows) - 2:  # the scaling pair
             if workers == 1:
                 base = rate
             elif base:

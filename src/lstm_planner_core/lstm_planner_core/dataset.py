@@ -338,10 +338,19 @@ _WORKER_STATE: dict[str, Any] = {}
 
 
 def _init_worker(progress_queue: Any, cancel_event: Any) -> None:
-    """Pool initializer: keep Ctrl-C for the parent, remember the shared queue and event."""
+    """Pool initializer: keep Ctrl-C for the parent, remember the shared queue and event, and
+    exit when the builder process dies (kill -9), instead of waiting forever for work."""
     import signal
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # a worker process's own main thread
-    _WORKER_STATE.update(queue=progress_queue, cancel=cancel_event, parent=os.getppid())
+    parent = os.getppid()
+    _WORKER_STATE.update(queue=progress_queue, cancel=cancel_event, parent=parent)
+
+    def watch_parent() -> None:
+        while os.getppid() == parent:
+            time.sleep(0.5)
+        os._exit(1)  # orphaned: finished shards are on disk, the rest is redone on resume
+
+    threading.Thread(target=watch_parent, name="parent-watch", daemon=True).start()
 
 
 def _should_stop() -> bool:
