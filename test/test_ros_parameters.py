@@ -40,6 +40,7 @@ def test_defaults_build_the_core_default_config():
     ("repair_time_budget", 0.0, "repair_time_budget"),
     ("device", "tpu", "device"),
     ("default_start", [1.0], "default_start"),
+    ("torch_threads", -1, "torch_threads"),
 ])
 def test_invalid_values_are_rejected_with_a_reason(name, value, needle):
     values = dict(default_values(), **{name: value})

@@ -8,7 +8,6 @@ make them valid, which is what the node must publish. ROS traffic is isolated by
 
 from __future__ import annotations
 
-import array
 import math
 from collections.abc import Iterator
 from pathlib import Path

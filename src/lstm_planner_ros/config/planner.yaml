@@ -11,6 +11,9 @@ planner_node:
     model_path: ""
     # Torch device for recall: cpu, cuda, cuda:N or auto. Read at start-up only.
     device: "cpu"
+    # Torch intra-op threads (0: torch's default, one per core); 1 keeps latency steady on a
+    # shared CPU. Read at start-up only.
+    torch_threads: 1
     # Recall stops within this distance of the goal, then joins it (m, > 0).
     goal_tolerance: 0.05
     # Most nodes recalled per query (>= 1).

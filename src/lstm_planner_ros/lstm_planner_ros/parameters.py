@@ -71,6 +71,10 @@ PLANNER_PARAMETERS: tuple[ParameterSpec, ...] = (
     ParameterSpec("device", ParameterType.PARAMETER_STRING,
                   "Torch device for recall: cpu, cuda, cuda:N or auto.", read_only=True,
                   constraints="one of cpu, cuda, cuda:N, auto"),
+    ParameterSpec("torch_threads", ParameterType.PARAMETER_INTEGER,
+                  "Torch intra-op threads of this process (0: torch's default, one per core). "
+                  "1 keeps latency steady on a shared CPU.", read_only=True,
+                  int_range=(0, 256)),
     ParameterSpec("goal_tolerance", ParameterType.PARAMETER_DOUBLE,
                   "Recall stops once a node is within this distance of the goal, which is then "
                   "joined (metres).", float_range=(0.0, 100.0), constraints="> 0"),
@@ -108,11 +112,13 @@ class PlannerNodeSettings:
         model_path: the model directory to load (resolved; never empty).
         planner: the core planner's configuration.
         default_start_xy: the start used before any initialpose, or None when disabled.
+        torch_threads: torch intra-op threads (0: torch's default).
     """
 
     model_path: str
     planner: PlannerConfig
     default_start_xy: tuple[float, float] | None
+    torch_threads: int = 1
 
 
 def share_dir() -> Path | None:
@@ -148,6 +154,7 @@ def default_values() -> dict[str, Any]:
     return {
         "model_path": "",
         "device": str(core.device),
+        "torch_threads": 1,
         "goal_tolerance": float(core.goal_tolerance_m),
         "max_recall_steps": int(core.max_recall_steps),
         "robot_radius": float(core.blocking.robot_radius_m),
@@ -190,6 +197,9 @@ def planner_settings_from_values(values: Mapping[str, Any],
     if not 0 <= threshold <= 100:
         raise ValueError(f"occupied_threshold must be in 0..100, got {threshold}")
     device = str(values["device"]).strip()
+    threads = int(values["torch_threads"])
+    if threads < 0:
+        raise ValueError(f"torch_threads must be >= 0, got {threads}")
     start = [float(v) for v in values["default_start"]]
     if len(start) != 2 or not all(math.isfinite(v) for v in start):
         raise ValueError(f"default_start must be two finite numbers [x, y], got {start}")
@@ -206,7 +216,7 @@ def planner_settings_from_values(values: Mapping[str, Any],
         raise ValueError(str(exc)) from exc
     default_start = (start[0], start[1]) if bool(values["use_default_start"]) else None
     return PlannerNodeSettings(model_path=model_path, planner=planner,
-                               default_start_xy=default_start)
+                               default_start_xy=default_start, torch_threads=threads)
 
 
 def _finite(values: Mapping[str, Any], name: str) -> float:

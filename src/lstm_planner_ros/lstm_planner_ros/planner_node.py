@@ -45,6 +45,7 @@ NODE_NAME = "planner_node"
 # Edge (cells) of the empty map planned on once at start-up.
 WARM_UP_CELLS = 100
 
+
 class StartupError(RuntimeError):
     """The node cannot start (invalid parameters, missing or corrupt model)."""
 
@@ -137,7 +138,10 @@ class PlannerNode(Node):
         self.get_logger().info(f"parameters updated: {settings.planner}")
 
     def _load_planner(self, settings: PlannerNodeSettings) -> LearnedPlanner:
-        """Load the model once."""
+        """Load the model once (after setting torch's thread count)."""
+        if settings.torch_threads > 0:
+            from lstm_planner_core.networks import set_torch_threads
+            set_torch_threads(settings.torch_threads)
         try:
             planner = LearnedPlanner.from_model_dir(settings.model_path, settings.planner)
         except ModelLoadError as exc:
