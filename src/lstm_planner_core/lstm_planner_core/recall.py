@@ -9,8 +9,12 @@ same inputs give the same path, bit for bit.
 
 Speed: the code branch of the network has no recurrence, so its contribution to the first LSTM
 layer's gates (plus all constant biases) is computed once per map (:class:`MapContext`); the
-goal's contribution to the path branch once per query. What is left per step is two small
-matrix products per LSTM layer, fused into one each.
+goal's contribution to the path branch once per query. What is left per step is one fused
+matrix product per LSTM layer. Measured on the 2-core dev machine under full load, paper-size
+network (2 x 120): ~40 us per step, ~0.4 ms for a 10-node query, ~1.5 ms per map context;
+batched ~17 us per query per 10 steps. For a process that recalls single queries, run torch with
+one thread and preferably ``OPENBLAS_NUM_THREADS=1`` (threaded BLAS only contends on such tiny
+products; the CAE encode took ~100 ms with 2 torch threads on a loaded machine vs ~1 ms).
 
 Everything here is in the network frame (normalised ``[-1, 1]^2``, see
 :mod:`lstm_planner_core.frames`): points are float64 ``[..., 2]``, images float32
