@@ -68,7 +68,7 @@ def main() -> int:
           f"{'paths/s/core':>12s} {'kept %':>7s}")
     rows = [(Teacher(t), 1, args.star_pairs if t == "rrt_star" else args.pairs)
             for t in args.teachers.split(",") if t]
-    rows += [(Teacher.RRT_PAPER, 1, args.scaling_pairs), (Teacher.RRT_PAPER, 2, args.scaling_pairs)]
+    rows += [(Teacher.RRT_PAPER, w, args.scaling_pairs) for w in (1, 2)]
     base = None
     for index, (teacher, workers, pairs) in enumerate(rows):
         r = run(teacher, maps, pairs, workers)

@@ -268,3 +268,10 @@ def test_loader_reports_corrupt_or_mismatched_datasets(small_build, tmp_path):
     (bad / shard_name(1)).unlink()
     with pytest.raises(DatasetError, match="missing"):
         load_dataset(bad)
+
+
+def test_a_map_without_free_pairs_is_a_clear_error(tmp_path):
+    occ = OccupancyMap(np.full((20, 20), 100, dtype=np.int8), 0.05, (0.0, 0.0))
+    cfg = DatasetConfig(pairs_per_map=5, pair_sampling="anywhere", workers=1)
+    with pytest.raises(DatasetError, match="free start/goal pairs"):
+        build_dataset(tmp_path / "blocked", cfg, maps=[occ], show_progress_bar=False)

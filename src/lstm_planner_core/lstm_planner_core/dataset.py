@@ -743,6 +743,7 @@ def _run_pool(build: _Build, pending: list[_ShardTask], workers: int,
                                   initializer=_init_worker,
                                   initargs=(progress_queue, cancel_event))
     cancelled = False
+    finished = False
     try:
         futures = {pool.submit(_build_shard, t) for t in pending}
         while futures:
@@ -755,13 +756,14 @@ def _run_pool(build: _Build, pending: list[_ShardTask], workers: int,
             if should_cancel():
                 cancelled = True
                 break
+        finished = not cancelled
     except KeyboardInterrupt:
         cancelled = True
     except cf.process.BrokenProcessPool as exc:
         raise DatasetError("a worker process died (killed or out of memory?); finished shards "
                            "are kept, run the build again to resume") from exc
     finally:
-        if cancelled:
+        if not finished:  # cancelled, interrupted or failed: stop the running maps too
             cancel_event.set()
         pool.shutdown(wait=True, cancel_futures=True)
         _drain(progress_queue, build)

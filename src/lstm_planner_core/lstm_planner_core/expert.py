@@ -45,15 +45,14 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
+import ompl.base as ob  # the project's only OMPL imports
+import ompl.geometric as og
+import ompl.util as ou
 from scipy import ndimage, sparse
 from scipy.sparse import csgraph
 
 from lstm_planner_core.collision import points_blocked, polyline_blocked
 from lstm_planner_core.occupancy_map import BlockingConfig, OccupancyMap
-
-import ompl.base as ob  # noqa: E402  (the one OMPL import of the project)
-import ompl.geometric as og  # noqa: E402
-import ompl.util as ou  # noqa: E402
 
 ou.setLogLevel(ou.LogLevel.LOG_WARN)
 
