@@ -160,3 +160,21 @@ def test_config_validation(kwargs):
 
 def test_teacher_accepts_its_string_value():
     assert ExpertConfig(teacher="rrt_connect").teacher is Teacher.RRT_CONNECT
+
+
+def test_concurrent_threads_get_the_same_paths_as_sequential(env, queries):
+    import threading
+    starts, goals = queries
+    planner = ExpertPlanner(env.occupancy, config=CONFIGS[Teacher.RRT_PAPER])
+    expected = [planner.plan(starts[k], goals[k], seed=k).path_m for k in range(4)]
+    got = {}
+
+    def work(k):
+        got[k] = planner.plan(starts[k], goals[k], seed=k).path_m
+
+    threads = [threading.Thread(target=work, args=(k,)) for k in range(4)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(timeout=60)
+    assert all(np.array_equal(expected[k], got[k]) for k in range(4))
