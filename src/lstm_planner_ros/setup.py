@@ -55,6 +55,7 @@ setup(
             "map_publisher = lstm_planner_ros.map_publisher:main",
             "send_goal = lstm_planner_ros.send_goal:main",
             "plan_client = lstm_planner_ros.plan_client:main",
+            "demo = lstm_planner_ros.demo:main",
         ],
     },
 )
