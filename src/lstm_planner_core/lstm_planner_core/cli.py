@@ -62,4 +62,8 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    # Run through the package module so that `python -m` and the console script share one
+    # UserError class.
+    from lstm_planner_core.cli import main as _package_main
+
+    sys.exit(_package_main())
