@@ -243,7 +243,7 @@ def test_no_map_and_no_start_are_answered(driver, nodes, rosout):
     assert answer.error_code == R.NO_MAP and "no map" in answer.error_msg
     map2 = driver.create_publisher(OccupancyGrid, "map2", MAP_QOS)
     map2.publish(conv.occupancy_map_to_msg(paper_map()))
-    assert rosout.wait_for("map received", TIMEOUT, since, "planner_node2")
+    assert rosout.wait_for("map received: 100x100", TIMEOUT, since, "planner_node2")
     second.send_goal(GOAL)
     assert rosout.wait_for("goal refused [INVALID_INPUT]: no start yet", TIMEOUT, since,
                            "planner_node2")
@@ -366,3 +366,47 @@ def test_refuses_to_start_without_a_usable_model_or_with_bad_parameters(tmp_path
     finally:
         for proc in procs.values():
             proc.close()
+
+
+# --- the console commands --------------------------------------------------------------------
+
+def _command(name: str, *args: str, timeout_s: float = 60.0):
+    import subprocess
+    exe = installed_executable(INSTALL, name)
+    return subprocess.run([str(exe), *args], capture_output=True, text=True, timeout=timeout_s)
+
+
+def test_send_goal_and_plan_client_commands(nodes, tmp_path):
+    import json
+    out = tmp_path / "plan.json"
+    done = _command("send_goal", "--start", *map(str, START), "--goal", *map(str, GOAL),
+                    "--json", str(out), "--quiet")
+    assert done.returncode == 0, done.stdout + done.stderr
+    assert "plan:" in done.stdout
+    poses = json.loads(out.read_text())["poses"]
+    pts = np.array([[p["x"], p["y"]] for p in poses])
+    assert path_is_free_m(paper_map(), pts, BLOCKING)
+    refused = _command("send_goal", "--goal", "0.0", "0.0", "--quiet")
+    assert refused.returncode == 3 and "GOAL_OCCUPIED" in refused.stderr
+    answer = _command("plan_client", "--start", *map(str, START), "--goal", *map(str, GOAL))
+    assert answer.returncode == 0 and answer.stdout.startswith("NONE (0)"), answer.stdout
+    bad = _command("plan_client", "--start", *map(str, START), "--goal", "9", "9")
+    assert bad.returncode == 3 and "GOAL_OUTSIDE_MAP" in bad.stdout
+
+
+def test_map_publisher_latches_a_map_file(driver, tmp_path):
+    from lstm_planner_core.map_io import save_map
+    occ = other_map()
+    save_map(occ, tmp_path / "m.yaml")
+    proc = NodeProcess(installed_executable(INSTALL, "map_publisher"),
+                       [str(tmp_path / "m.yaml"), "--ros-args", "-r", "map:=map3"],
+                       tmp_path / "map_publisher.log")
+    try:
+        got: list[OccupancyGrid] = []
+        driver.create_subscription(OccupancyGrid, "map3", got.append, MAP_QOS)
+        assert spin_until(driver, lambda: bool(got), TIMEOUT), proc.output()
+        back = conv.occupancy_map_from_msg(got[0])
+        assert np.array_equal(back.grid, occ.grid) and back.origin_xy_m == occ.origin_xy_m
+        assert back.resolution_m == occ.resolution_m
+    finally:
+        assert proc.close() == 0, proc.output()

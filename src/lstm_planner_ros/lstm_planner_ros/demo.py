@@ -124,7 +124,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         if not ready:
             print(f"planner_node did not come up:\n{planner.output()}", file=sys.stderr)
             return 1
-        if not rosout.wait_for("map received", args.timeout):
+        if not rosout.wait_for("map received:", args.timeout):
             print(f"planner_node got no map:\n{planner.output()}", file=sys.stderr)
             return 1
         start_msg = PoseWithCovarianceStamped()

@@ -19,6 +19,7 @@ import rclpy
 from lstm_planner_core.map_io import load_map
 from lstm_planner_core.occupancy_map import MapError, OccupancyMap
 from nav_msgs.msg import OccupancyGrid
+from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
 from lstm_planner_ros import conversions as conv
@@ -66,8 +67,11 @@ def _run(node: Node, args: argparse.Namespace) -> int:
         f"({occupancy.resolution_m:g} m/cell, frame '{occupancy.frame_id}') latched on "
         f"'{publisher.topic_name}'")
     deadline = time.monotonic() + args.duration if args.duration > 0 else None
-    while rclpy.ok() and (deadline is None or time.monotonic() < deadline):
-        rclpy.spin_once(node, timeout_sec=0.2)
+    try:
+        while rclpy.ok() and (deadline is None or time.monotonic() < deadline):
+            rclpy.spin_once(node, timeout_sec=0.2)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass  # Ctrl-C is how this command normally ends
     return 0
 
 
