@@ -386,7 +386,7 @@ def cae_images(config: CAETrainConfig, cache_dir: Path | None = None,
 
 def train_cae(config: CAETrainConfig, out_dir: str | Path, resume: str | Path | None = None,
               progress: bool = True, command: str | None = None,
-              images: np.ndarray | None = None) -> TrainResult:
+              images: np.ndarray | None = None, log_epochs: bool = True) -> TrainResult:
     """Train the CAE on random environment images; writes checkpoints and curves to out_dir.
 
     Args:
@@ -397,6 +397,7 @@ def train_cae(config: CAETrainConfig, out_dir: str | Path, resume: str | Path | 
         command: the command line recorded in the checkpoints (default: ``sys.argv``).
         images: optional float32 ``[N, 100, 100]`` images instead of generated ones (the last
             ``val_images`` are the validation set).
+        log_epochs: print one line of figures per epoch (the run's log).
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -461,7 +462,7 @@ def train_cae(config: CAETrainConfig, out_dir: str | Path, resume: str | Path | 
         write_learning_curve(history, out, "CAE", [("MSE loss", ("train_mse", "val_mse")),
                                                    ("pixel accuracy", ("val_pixel_accuracy",))],
                              png=_plot_now(epoch, config.epochs, config.plot_every))
-        if progress:
+        if log_epochs:
             print(f"cae epoch {epoch + 1}: train {row['train_mse']:.5f} val {val_mse:.5f} "
                   f"acc {val_acc:.4f}", flush=True)
     if not (out / MODEL_FILE).is_file():
@@ -710,7 +711,8 @@ def _better(row: dict[str, float], best: dict[str, float]) -> bool:
 def train_lstm(samples: Sequence[MapSamplesLike], cae_checkpoint: dict[str, Any],
                config: LSTMTrainConfig, out_dir: str | Path,
                resume: str | Path | None = None, data_manifest: str = "",
-               progress: bool = True, command: str | None = None) -> TrainResult:
+               progress: bool = True, command: str | None = None,
+               log_epochs: bool = True) -> TrainResult:
     """Train the path LSTM in closed loop on the maps' expert paths.
 
     Args:
@@ -721,8 +723,9 @@ def train_lstm(samples: Sequence[MapSamplesLike], cae_checkpoint: dict[str, Any]
         out_dir: the run's directory (created).
         resume: a ``last.pt`` to continue from.
         data_manifest: the dataset's manifest hash, recorded (and checked on resume).
-        progress: tqdm bars and one line per epoch.
+        progress: tqdm bars.
         command: the command line recorded in the checkpoints.
+        log_epochs: print one line of figures per epoch (the run's log).
 
     Raises:
         CheckpointError: an unusable CAE / resume checkpoint, or resuming on other data.
@@ -801,7 +804,7 @@ def train_lstm(samples: Sequence[MapSamplesLike], cae_checkpoint: dict[str, Any]
                               ("node error", ("val_node_error",)),
                               ("rate", ("val_free_rate", "val_reached_rate"))],
                              png=_plot_now(epoch, config.epochs, config.plot_every))
-        if progress:
+        if log_epochs:
             print(f"lstm epoch {epoch + 1}: " + " ".join(
                 f"{k} {v:.5g}" for k, v in row.items() if k != "epoch"), flush=True)
     if not (out / MODEL_FILE).is_file():
