@@ -186,10 +186,15 @@ class DatasetBuilderNode(Node):
         job.start()
         sent = None
         while not job.done.wait(_POLL_S):
-            if goal_handle.is_cancel_requested or self._shutting_down.is_set() \
-                    or not rclpy.ok():
+            if self._stopping():
                 job.cancel.set()
-            sent = self._relay(goal_handle, job, sent)
+            elif goal_handle.is_cancel_requested:
+                job.cancel.set()
+            else:
+                sent = self._relay(goal_handle, job, sent)
+        if self._stopping():  # rclpy is shutting down: no more ROS calls on this goal
+            return BuildDataset.Result(success=False, message="node shut down; the build "
+                                       "stopped and resumes when sent again")
         self._relay(goal_handle, job, sent)
         if job.error:
             self.get_logger().error(f"build failed: {job.error}")
@@ -217,6 +222,10 @@ class DatasetBuilderNode(Node):
         self.get_logger().warning(f"build_dataset goal aborted: {message}")
         goal_handle.abort()
         return BuildDataset.Result(success=False, message=message)
+
+    def _stopping(self) -> bool:
+        """Whether the node is shutting down (Ctrl-C or rclpy shutdown)."""
+        return self._shutting_down.is_set() or not self.context.ok()
 
     def stop_builds(self, timeout_s: float = 30.0) -> None:
         """Ask a running build to stop (at shutdown) and wait for its thread."""
