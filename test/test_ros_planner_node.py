@@ -96,6 +96,7 @@ def nodes(driver: Node, rosout: RosoutWatcher, map_pub, model_dir: Path,
     second = NodeProcess(exe, ["--ros-args", "-r", "__node:=planner_node2",
                                "-p", f"model_path:={model_dir}",
                                "-p", "use_default_start:=false",
+                               "-p", "goal_tolerence:=0.1",  # a typo: warned about
                                *[arg for name in ("map", "goal_pose", "initialpose", "plan",
                                                   "plan_path")
                                  for arg in ("-r", f"{name}:={name}2")]],
@@ -236,6 +237,8 @@ def test_bad_topic_inputs_are_logged_and_the_next_goal_works(driver, topics, ros
 
 def test_no_map_and_no_start_are_answered(driver, nodes, rosout):
     second = Topics(driver, "2")
+    assert rosout.wait_for("unknown parameter(s) ignored: goal_tolerence", TIMEOUT,
+                           name="planner_node2")
     since = rosout.mark()
     second.send_goal(GOAL)
     assert rosout.wait_for("goal refused [NO_MAP]", TIMEOUT, since, "planner_node2")

@@ -21,9 +21,12 @@ from typing import IO
 import rclpy
 from rcl_interfaces.msg import Log
 from rclpy.node import Node
-from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
-ROSOUT_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+# Like rcl's rosout publisher (transient_local, depth 1000): lines logged before this reader
+# matched the node's writer (a node's first lines) are still received.
+ROSOUT_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
+                        durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
 def spin_until(node: Node, done: Callable[[], bool], timeout_s: float) -> bool:

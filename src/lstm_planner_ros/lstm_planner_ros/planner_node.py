@@ -102,10 +102,21 @@ class PlannerNode(Node):
         except (InvalidParameterTypeException, InvalidParameterValueException,
                 ParameterException) as exc:
             raise StartupError(f"invalid parameter: {exc}") from exc
+        self._warn_unknown_overrides()
         try:
             return planner_settings_from_values(self._parameter_values())
         except ValueError as exc:
             raise StartupError(f"invalid parameter: {exc}") from exc
+
+    def _warn_unknown_overrides(self) -> None:
+        """Warn about given parameters this node does not have (a typo is otherwise silent)."""
+        given = set(getattr(self, "_parameter_overrides", {}))
+        known = {spec.name for spec in PLANNER_PARAMETERS} | {"use_sim_time"}
+        unknown = sorted(n for n in given - known if not n.startswith("qos_overrides."))
+        if unknown:
+            self.get_logger().warning(
+                f"unknown parameter(s) ignored: {', '.join(unknown)} (known: "
+                f"{', '.join(spec.name for spec in PLANNER_PARAMETERS)})")
 
     def _parameter_values(self, overrides: list[Parameter] | None = None) -> dict[str, Any]:
         """Current values of the planner parameters, with ``overrides`` applied."""
