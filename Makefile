@@ -31,7 +31,7 @@ build: $(STAMP)
 	@echo "colcon build: ok (install/)"
 
 demo: setup
-	$(RUN) python scripts/demo.py
+	$(RUN) demo --out out/demo
 
 test: setup
 	$(RUN) python -m pytest test -q
