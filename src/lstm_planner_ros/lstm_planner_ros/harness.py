@@ -3,7 +3,7 @@
 - :class:`NodeProcess` runs an installed node (``install/lstm_planner_ros/lib/...``) as a
   subprocess, its output in a log file, stopped with SIGINT (then SIGKILL) on close.
 - :class:`RosoutWatcher` collects /rosout lines of named nodes and waits for one.
-- :func:`spin_until` spins a node until a condition holds, with a timeout (never a fixed sleep).
+- :func:`spin_until` (from cli_common) spins a node until a condition holds, with a timeout.
 - :func:`write_tiny_model` saves an untrained, seeded tiny CAE + LSTM model directory, which is
   enough to exercise the nodes (the planner's repair makes its paths valid).
 """
@@ -23,21 +23,12 @@ from rcl_interfaces.msg import Log
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
+from lstm_planner_ros.cli_common import spin_until
+
 # Like rcl's rosout publisher (transient_local, depth 1000): lines logged before this reader
 # matched the node's writer (a node's first lines) are still received.
 ROSOUT_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
-
-
-def spin_until(node: Node, done: Callable[[], bool], timeout_s: float) -> bool:
-    """Spin ``node`` until ``done()`` holds or ``timeout_s`` passes; whether it held."""
-    deadline = time.monotonic() + timeout_s
-    while not done():
-        remaining = deadline - time.monotonic()
-        if remaining <= 0.0:
-            return False
-        rclpy.spin_once(node, timeout_sec=min(0.02, remaining))
-    return True
 
 
 def installed_executable(install_dir: Path, name: str,
