@@ -7,7 +7,7 @@ from lstm_planner_core.collision import path_is_free_m, segments_blocked
 from lstm_planner_core.dataset import resample_path
 from lstm_planner_core.environments import GOAL_REGION, START_REGION, generate_environment
 from lstm_planner_core.expert import (ExpertConfig, ExpertPlanner, ExpertStatus, Teacher,
-                                      _ExactChecker)
+                                      CellWalkChecker)
 from lstm_planner_core.occupancy_map import BlockingConfig, OccupancyMap
 
 # RRT* runs a fixed iteration budget; keep it small in tests.
@@ -139,7 +139,7 @@ def test_omplside_checker_is_conservative_wrt_exact_check():
     for _ in range(40):
         rows, cols = rng.integers(3, 10, 2)
         mask = rng.random((rows, cols)) < 0.25
-        checker = _ExactChecker(mask, 1.0, (0.0, 0.0))
+        checker = CellWalkChecker(mask, 1.0, (0.0, 0.0))
         v = rng.uniform(0, 1, (300, 4)) * np.array([cols, rows, cols, rows])
         kind = rng.integers(0, 3, (300, 4))  # snap some coordinates to lines / half cells
         v = np.where(kind == 0, np.round(v), np.where(kind == 1, np.round(2 * v) / 2, v))

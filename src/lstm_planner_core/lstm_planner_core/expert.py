@@ -20,7 +20,7 @@ Teachers (:class:`Teacher`):
 
 Validity: every SOLVED path is collision-free by the exact closed-square segment check of
 :mod:`lstm_planner_core.collision` on ``occupancy.blocked(blocking)``; it is checked at the end
-and reported as NO_SOLUTION otherwise. OMPL's motion checks use :class:`_ExactChecker`, a pure
+and reported as NO_SOLUTION otherwise. OMPL's motion checks use :class:`CellWalkChecker`, a pure
 Python cell walk that is conservative with respect to that check (it also blocks cells within
 1e-6 cells of the segment), so OMPL never accepts a motion the final check rejects.
 
@@ -173,7 +173,7 @@ def _require(condition: bool, message: str) -> None:
         raise ValueError(message)
 
 
-class _ExactChecker:
+class CellWalkChecker:
     """Pure-Python segment and point checks against a blocked mask, for OMPL's callbacks.
 
     Conservative with respect to :func:`collision.segments_blocked`: a segment is blocked when
@@ -288,9 +288,9 @@ class _ExactChecker:
 
 
 class _PythonMotionValidator(ob.MotionValidator):
-    """OMPL motion validator that delegates to :meth:`_ExactChecker.motion_valid`."""
+    """OMPL motion validator that delegates to :meth:`CellWalkChecker.motion_valid`."""
 
-    def __init__(self, si: ob.SpaceInformation, checker: _ExactChecker) -> None:
+    def __init__(self, si: ob.SpaceInformation, checker: CellWalkChecker) -> None:
         super().__init__(si)
         self._motion_valid = checker.motion_valid
 
@@ -326,7 +326,7 @@ class _MaskContext:
 
     blocked: np.ndarray
     labels: np.ndarray
-    checker: _ExactChecker
+    checker: CellWalkChecker
 
 
 def _query_seed(seed: int, start_m: np.ndarray, goal_m: np.ndarray) -> int:
@@ -369,7 +369,7 @@ class ExpertPlanner:
 
     def _context(self, blocked: np.ndarray) -> _MaskContext:
         labels, _ = ndimage.label(~blocked)  # 4-connectivity: exact for closed squares
-        return _MaskContext(blocked, labels, _ExactChecker(blocked, self.occupancy.resolution_m,
+        return _MaskContext(blocked, labels, CellWalkChecker(blocked, self.occupancy.resolution_m,
                                                            self.occupancy.origin_xy_m))
 
     # ------------------------------------------------------------------ queries
@@ -600,7 +600,7 @@ class ExpertPlanner:
         return np.concatenate(out, axis=0)
 
 
-def _pull_run(checker: _ExactChecker, cells: list[tuple[float, float]]) -> list[int]:
+def _pull_run(checker: CellWalkChecker, cells: list[tuple[float, float]]) -> list[int]:
     """Indices of the vertices greedy string pulling keeps of a free polyline (cell coords):
     from each kept vertex, go on while the next vertex is still in straight view.
 

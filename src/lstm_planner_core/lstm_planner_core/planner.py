@@ -55,7 +55,7 @@ from lstm_planner_core.collision import points_blocked, segments_blocked
 from lstm_planner_core.expert import ExpertConfig, ExpertPlanner, ExpertStatus, Teacher
 # The expert's pure-Python cell walk, conservative w.r.t. the exact check (it never calls a
 # segment free that the exact check blocks): the planner's fast first tier of checking.
-from lstm_planner_core.expert import _ExactChecker as ConservativeChecker
+from lstm_planner_core.expert import CellWalkChecker as ConservativeChecker
 from lstm_planner_core.frames import NetworkFrame
 from lstm_planner_core.occupancy_map import BlockingConfig, OccupancyMap
 from lstm_planner_core.planner_types import PathSource, PlanResult, PlanStatus
