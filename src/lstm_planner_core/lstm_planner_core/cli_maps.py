@@ -2,7 +2,9 @@
 
 Maps are written in the map_server format (``map_NN.yaml`` + ``map_NN.pgm``, loadable by Nav2
 and RViz) with an obstacle sidecar ``map_NN.obstacles.json`` (the generator seed and the
-rectangles that made the map), so that a map can be perturbed later (paper Fig. 8).
+rectangles that made the map), so that a map can be perturbed later (paper Fig. 8). Maps of a
+generator with shapes made of several boxes (``--preset varied``) also store each box's shape
+index (``"groups"``, sidecar format version 2), so that a shape moves as one when perturbed.
 """
 
 from __future__ import annotations
@@ -15,13 +17,16 @@ from typing import Sequence
 
 import numpy as np
 
-from lstm_planner_core.environments import (GOAL_REGION, START_REGION, Box, Environment,
-                                            EnvironmentConfig, generate_environment)
+from lstm_planner_core.environments import (ENVIRONMENT_PRESETS, GOAL_REGION, START_REGION,
+                                            Box, Environment, environment_preset,
+                                            generate_environment)
 from lstm_planner_core.map_io import load_map, save_map
 from lstm_planner_core.occupancy_map import MapError, OccupancyMap
 
 SIDECAR_SUFFIX = ".obstacles.json"
 SIDECAR_VERSION = 1
+SIDECAR_VERSION_GROUPS = 2
+"""Sidecars with a ``groups`` list (boxes of multi-box shapes); plain ones stay version 1."""
 
 
 def sidecar_path(yaml_path: str | os.PathLike) -> Path:
@@ -34,10 +39,12 @@ def save_environment(env: Environment, yaml_path: str | os.PathLike) -> Path:
     """Write a generated environment: map_server YAML + PGM, and its obstacle sidecar."""
     path = save_map(env.occupancy, yaml_path)
     rows = ",\n  ".join(json.dumps([b.x_min, b.y_min, b.x_max, b.y_max]) for b in env.obstacles)
-    text = (f'{{"format_version": {SIDECAR_VERSION}, "seed": {int(env.seed)}, '
+    version = SIDECAR_VERSION_GROUPS if env.groups else SIDECAR_VERSION
+    groups = f',\n "groups": {json.dumps(list(env.groups))}' if env.groups else ""
+    text = (f'{{"format_version": {version}, "seed": {int(env.seed)}, '
             f'"size_cells": {env.occupancy.width_cells},\n'
             f' "columns": ["x_min", "y_min", "x_max", "y_max"],\n'
-            f' "obstacles_m": [\n  {rows}\n ]}}\n')
+            f' "obstacles_m": [\n  {rows}\n ]{groups}}}\n')
     sidecar = sidecar_path(path)
     tmp = sidecar.with_suffix(".tmp")
     tmp.write_text(text, encoding="utf-8")
@@ -57,11 +64,15 @@ def load_environment(yaml_path: str | os.PathLike) -> OccupancyMap | Environment
         return occupancy
     try:
         side = json.loads(sidecar.read_text(encoding="utf-8"))
+        if side.get("format_version", SIDECAR_VERSION) not in (SIDECAR_VERSION,
+                                                               SIDECAR_VERSION_GROUPS):
+            raise ValueError(f"unknown format_version {side.get('format_version')!r}")
         boxes = tuple(Box(*(float(v) for v in row)) for row in side["obstacles_m"])
         seed = int(side.get("seed", -1))
+        groups = tuple(int(g) for g in side.get("groups", ()))
+        return Environment(occupancy, boxes, seed, groups)
     except (OSError, ValueError, KeyError, TypeError) as exc:
         raise MapError(f"obstacle sidecar {sidecar} is unreadable: {exc}") from exc
-    return Environment(occupancy, boxes, seed)
 
 
 def read_map_dir(directory: str | os.PathLike) -> list[OccupancyMap | Environment]:
@@ -129,7 +140,8 @@ def _positive_int(text: str) -> int:
 
 def _cmd_generate(args: argparse.Namespace) -> int:
     out = Path(args.out)
-    config = EnvironmentConfig(size_cells=args.size_cells)
+    config = environment_preset(args.preset, size_cells=args.size_cells)
+    width = max(2, len(str(args.count - 1)))
     envs, titles = [], []
     for i in range(args.count):
         seed = args.seed + i
@@ -137,10 +149,13 @@ def _cmd_generate(args: argparse.Namespace) -> int:
             env = generate_environment(seed, config)
         except RuntimeError as exc:  # no acceptable map for this seed
             raise ValueError(str(exc)) from exc
-        path = save_environment(env, out / f"map_{i:02d}.yaml")
+        path = save_environment(env, out / f"map_{i:0{width}d}.yaml")
         envs.append(env)
-        titles.append(f"{path.stem} (seed {seed}, {len(env.obstacles)} boxes)")
-        print(f"wrote {path} (+ .pgm, {sidecar_path(path).name})")
+        titles.append(f"{path.stem} (seed {seed}, {len(env.shape_parts())} obstacles)")
+        if not args.quiet:
+            print(f"wrote {path} (+ .pgm, {sidecar_path(path).name})")
+    if args.quiet:
+        print(f"wrote {args.count} maps ({args.preset} generator) into {out}")
     if args.png:
         print(f"wrote {draw_sheet(envs, titles, args.png)}")
     return 0
@@ -180,7 +195,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                      help="seed of the first map; map i uses S + i (default 0)")
     gen.add_argument("--size-cells", type=_positive_int, default=100, metavar="CELLS",
                      help="cells per side over [-1, 1] m (default 100: 0.02 m cells)")
+    gen.add_argument("--preset", choices=sorted(ENVIRONMENT_PRESETS), default="paper",
+                     help="generator: paper = 4-8 rectangles (Fig. 4); varied = 3-12 "
+                          "rectangles, L/T shapes, rotated bars and discs (default paper)")
     gen.add_argument("--png", metavar="FILE", help="also draw all maps on one PNG sheet")
+    gen.add_argument("--quiet", action="store_true", help="one summary line, not one per map")
     gen.set_defaults(func=_cmd_generate)
     show = sub.add_parser("show", help="draw maps (YAML files or directories) on a PNG sheet",
                           epilog="example: lstm-planner maps show maps/ --png sheet.png")

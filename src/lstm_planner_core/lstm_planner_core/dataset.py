@@ -28,6 +28,8 @@ Shard format (``numpy.load``; all arrays, world metres, REP 103 map frame):
     resolution_m  float64 []         cell size (m)
     origin_xy_m   float64 [2]        world (x, y) of the corner of cell (0, 0)
     obstacles     float64 [K, 4]     rectangles (x_min, y_min, x_max, y_max); K = 0 when unknown
+    obstacle_groups int64 [K]        optional: shape index of each rectangle (multi-box shapes
+                                     of the varied generator; absent = one shape per box)
     starts        float32 [N, 2]     start of each kept path (= paths[:, 0])
     goals         float32 [N, 2]     goal of each kept path (= paths[:, -1])
     paths         float32 [N, T, 2]  kept paths, start first, goal last, same T within a shard
@@ -185,6 +187,7 @@ class MapSamples:
         paths: float32 ``[N, T, 2]`` paths (m), start first and goal last.
         map_seed: the map's generator seed (-1 for given maps).
         attempted: pairs planned on this map.
+        obstacle_groups: shape index of each obstacle box (empty: one shape per box).
     """
 
     occupancy: OccupancyMap
@@ -194,6 +197,7 @@ class MapSamples:
     paths: np.ndarray
     map_seed: int = -1
     attempted: int = 0
+    obstacle_groups: tuple[int, ...] = ()
 
 
 # ---------------------------------------------------------------------- pure helpers
@@ -331,6 +335,7 @@ class _ShardTask:
     config: DatasetConfig
     config_hash: str
     output_dir: str
+    obstacle_groups: tuple[int, ...] = ()
 
 
 # Set in each worker process by _init_worker (spawn pool) or by the in-process path.
@@ -367,12 +372,13 @@ def _report(index: int, pairs_done: int) -> None:
         q.put((index, pairs_done))
 
 
-def _task_map(task: _ShardTask) -> tuple[OccupancyMap, np.ndarray]:
+def _task_map(task: _ShardTask) -> tuple[OccupancyMap, np.ndarray, tuple[int, ...]]:
     if task.grid is not None:
         return (OccupancyMap(task.grid, task.resolution_m, task.origin_xy_m),
-                np.asarray(task.obstacles, dtype=np.float64).reshape(-1, 4))
+                np.asarray(task.obstacles, dtype=np.float64).reshape(-1, 4),
+                task.obstacle_groups)
     env = generate_environment(task.map_seed, task.config.environment)
-    return env.occupancy, _boxes_array(env.obstacles)
+    return env.occupancy, _boxes_array(env.obstacles), env.groups
 
 
 def _boxes_array(boxes: Sequence[Box]) -> np.ndarray:
@@ -388,7 +394,7 @@ def _pair_seed(config_seed: int, map_index: int, pair_index: int) -> int:
 def _build_shard(task: _ShardTask) -> dict | None:
     """Plan, filter and write one map's shard; the manifest entry, or None if stopped."""
     cfg = task.config
-    occupancy, obstacles = _task_map(task)
+    occupancy, obstacles, groups = _task_map(task)
     blocked = occupancy.blocked(cfg.blocking)
     rng = np.random.default_rng([cfg.seed, task.index])
     starts, goals = sample_pairs(occupancy, blocked, cfg.pairs_per_map, cfg.pair_sampling, rng,
@@ -415,6 +421,8 @@ def _build_shard(task: _ShardTask) -> dict | None:
         "node_counts": node_counts, "config_hash": np.str_(task.config_hash),
         "format_version": np.int64(FORMAT_VERSION),
     }
+    if groups:  # only multi-box shapes; plain shards stay as they were
+        shard["obstacle_groups"] = np.asarray(groups, dtype=np.int64)
     path = Path(task.output_dir) / shard_name(task.index)
     _write_atomic(path, lambda f: np.savez_compressed(f, **shard), binary=True)
     return _shard_entry(path, task.index, task.map_seed, cfg.pairs_per_map, paths.shape)
@@ -468,9 +476,9 @@ def _tasks(output_dir: Path, config: DatasetConfig, num_random_maps: int,
         if num_random_maps <= 0:
             raise ValueError(f"num_random_maps must be > 0 without maps, got {num_random_maps}")
         source = {"kind": "random", "count": int(num_random_maps)}
-        items: list[tuple[int, np.ndarray | None, float, tuple, np.ndarray]] = [
+        items: list[tuple[int, np.ndarray | None, float, tuple, np.ndarray, tuple]] = [
             (config.seed + i, None, config.environment.resolution_m, (-1.0, -1.0),
-             np.zeros((0, 4))) for i in range(num_random_maps)]
+             np.zeros((0, 4)), ()) for i in range(num_random_maps)]
     else:
         if len(maps) == 0:
             raise ValueError("maps is empty")
@@ -483,19 +491,23 @@ def _tasks(output_dir: Path, config: DatasetConfig, num_random_maps: int,
             obstacles = (_boxes_array(m.obstacles) if isinstance(m, Environment)
                          else np.zeros((0, 4)))
             seed = int(m.seed) if isinstance(m, Environment) else -1
-            items.append((seed, occ.grid, occ.resolution_m, occ.origin_xy_m, obstacles))
+            groups = m.groups if isinstance(m, Environment) else ()
+            items.append((seed, occ.grid, occ.resolution_m, occ.origin_xy_m, obstacles, groups))
             digests.append(hashlib.sha256(occ.grid.tobytes() + np.asarray(
                 [*occ.grid.shape, occ.resolution_m, *occ.origin_xy_m]).tobytes()
-                + obstacles.tobytes()).hexdigest())
+                + obstacles.tobytes() + np.asarray(groups, dtype=np.int64).tobytes()
+                ).hexdigest())
         source = {"kind": "given", "count": len(maps),
                   "maps_sha256": hashlib.sha256("".join(digests).encode()).hexdigest()}
     fingerprint = {"format_version": FORMAT_VERSION, "config": config.to_json(),
                    "source": source}
     fingerprint["config"].pop("workers")  # does not change the data
+    # The generator's own fingerprint: the paper generator hashes as before its variety options.
+    fingerprint["config"]["environment"] = config.environment.fingerprint()
     config_hash = hashlib.sha256(json.dumps(fingerprint, sort_keys=True).encode()).hexdigest()
     tasks = [_ShardTask(i, seed, grid, res, tuple(origin), obstacles, config, config_hash,
-                        str(output_dir)) for i, (seed, grid, res, origin, obstacles)
-             in enumerate(items)]
+                        str(output_dir), tuple(groups))
+             for i, (seed, grid, res, origin, obstacles, groups) in enumerate(items)]
     return tasks, {"source": source, "config_hash": config_hash}
 
 
@@ -825,10 +837,12 @@ def _load_shard(path: Path, config_hash: str) -> MapSamples:
                 raise DatasetError(f"shard {path}: paths must be [N, T, 2], got {paths.shape}")
             occ = OccupancyMap(data["grid"], float(data["resolution_m"]),
                                tuple(float(v) for v in data["origin_xy_m"]))
+            groups = (tuple(int(g) for g in data["obstacle_groups"])
+                      if "obstacle_groups" in data.files else ())
             return MapSamples(occ, data["obstacles"].astype(np.float64),
                               data["starts"].astype(np.float32),
                               data["goals"].astype(np.float32), paths,
-                              int(data["map_seed"]), int(data["attempted"]))
+                              int(data["map_seed"]), int(data["attempted"]), groups)
     except (OSError, KeyError, EOFError) as exc:
         raise DatasetError(f"cannot read shard {path}: {exc}") from exc
     except ValueError as exc:

@@ -409,6 +409,8 @@ def plot_perturb(rows: Sequence[PerturbRow], path: str | Path) -> Path:
 
 
 def environment_of(samples: Any) -> Environment:
-    """The :class:`Environment` of a dataset map (its obstacle boxes over the paper's space)."""
+    """The :class:`Environment` of a dataset map (its obstacle boxes over the paper's space;
+    the boxes of one shape stay grouped, so they move together when perturbed)."""
     boxes = obstacles_of(samples.obstacles)
-    return environment_from_obstacles(boxes, samples.occupancy.width_cells)
+    groups = tuple(getattr(samples, "obstacle_groups", ()))
+    return environment_from_obstacles(boxes, samples.occupancy.width_cells, groups=groups)
