@@ -16,6 +16,16 @@ recipe and each recorded in the checkpoint:
   frame, ``(x, y) -> (-y, -x)``; this maps the paper's start region Cs and goal region Cg onto
   themselves, the image is transformed alike (``image[::-1, ::-1].T``) and re-encoded by the
   CAE, and a collision-free path stays collision-free (the grid maps onto itself cell by cell);
+- ``augment``: ``none``, ``mirror_y_neg_x`` (the same as ``mirror_augment``) or ``dihedral``:
+  every map and path also under all 7 other symmetries of the square (rotations by 90 degrees
+  and mirrors, :mod:`lstm_planner_core.symmetry`), for data with start and goal anywhere;
+- ``finetune_encoder``: the CAE's encoder is trained with the LSTM (its own learning rate
+  ``encoder_learning_rate``); the codes are recomputed from the images for every batch and the
+  fine-tuned CAE is the one embedded in the checkpoints (off: the CAE stays frozen, codes are
+  computed once, as the paper);
+- ``device``: ``cpu``, ``cuda``, ``cuda:N`` or ``auto`` for the LSTM (and encoder) training;
+  validation recalls on the CPU as deployed; random draws are made on the CPU, so a run's
+  draws do not depend on the device;
 - ``collision_weight``: a collision-aware term, the hinge ``relu(margin - clearance)`` of points
   sampled along every recalled segment, clearance from a signed distance field of the map
   image, sampled bilinearly;
@@ -54,12 +64,14 @@ from lstm_planner_core.checkpoint import (KIND_CAE, KIND_LSTM, MODEL_FILE, Check
                                           PathModel, Provenance, cae_checkpoint_dict,
                                           cae_from_dict, lstm_checkpoint_dict, read_checkpoint,
                                           save_checkpoint)
-from lstm_planner_core.environments import EnvironmentConfig, generate_environment
+from lstm_planner_core.environments import (EnvironmentConfig, environment_config_from_dict,
+                                            generate_environment)
 from lstm_planner_core.frames import NetworkFrame
 from lstm_planner_core.networks import (CAE, CAEConfig, ConfigError, PathLSTM, PathLSTMConfig,
                                         config_from_dict, set_torch_threads)
 from lstm_planner_core.occupancy_map import BlockingConfig, OccupancyMap
 from lstm_planner_core.recall import RecallConfig, Recaller
+from lstm_planner_core.symmetry import AUGMENTATIONS, SYMMETRY, SquareSymmetry, augmentation
 
 LAST_FILE = "last.pt"
 CURVE_CSV = "learning_curve.csv"
@@ -121,7 +133,14 @@ class LSTMTrainConfig:
         teacher_forcing_epochs: epochs over which that probability falls linearly to 0.
         feedback_noise_std: std of Gaussian noise on fed-back nodes (network units).
         detach_feedback: stop gradients through fed-back nodes (the paper: full BPTT).
-        mirror_augment: add every map and path mirrored across y = -x.
+        mirror_augment: add every map and path mirrored across y = -x (kept for recipes
+            written before ``augment``; the same as ``augment: mirror_y_neg_x``).
+        augment: ``none``, ``mirror_y_neg_x`` or ``dihedral`` (all 8 symmetries of the
+            square); combined with ``mirror_augment`` the larger set is used.
+        finetune_encoder: train the CAE encoder with the LSTM (default off: frozen codes).
+        encoder_learning_rate: Adam's step size for the encoder when fine-tuned (follows the
+            same schedule as ``learning_rate``).
+        device: ``cpu``, ``cuda``, ``cuda:N`` or ``auto`` (cuda when available).
         collision_weight: weight of the collision-aware hinge term (0 = off).
         collision_margin: clearance (network units) below which a point is penalised.
         collision_samples: points sampled per recalled segment for that term.
@@ -148,6 +167,10 @@ class LSTMTrainConfig:
     feedback_noise_std: float = 0.0
     detach_feedback: bool = False
     mirror_augment: bool = False
+    augment: str = "none"
+    finetune_encoder: bool = False
+    encoder_learning_rate: float = 1e-4
+    device: str = "cpu"
     collision_weight: float = 0.0
     collision_margin: float = 0.02
     collision_samples: int = 4
@@ -171,16 +194,51 @@ class LSTMTrainConfig:
             raise ConfigError("teacher_forcing_start must be in [0, 1]")
         if not 0.0 < self.val_fraction < 1.0:
             raise ConfigError(f"val_fraction must be in (0, 1), got {self.val_fraction}")
+        if self.augment not in AUGMENTATIONS:
+            raise ConfigError(f"augment must be one of {tuple(AUGMENTATIONS)}, "
+                              f"got {self.augment!r}")
+        if not self.encoder_learning_rate > 0:
+            raise ConfigError(f"encoder_learning_rate must be > 0, "
+                              f"got {self.encoder_learning_rate}")
+        if not _valid_device(self.device):
+            raise ConfigError(f"device must be cpu, cuda, cuda:N or auto, got {self.device!r}")
         for name in ("feedback_noise_std", "collision_weight", "collision_margin", "grad_clip",
                      "min_lr_factor", "teacher_forcing_epochs", "extra_goal_steps"):
             if getattr(self, name) < 0:
                 raise ConfigError(f"{name} must be >= 0, got {getattr(self, name)}")
+
+    @property
+    def symmetries(self) -> tuple[SquareSymmetry, ...]:
+        """The non-identity symmetries whose copies of the data are trained on."""
+        chosen = augmentation(self.augment)
+        if self.mirror_augment and SYMMETRY["mirror_y_neg_x"] not in chosen:
+            chosen = augmentation("mirror_y_neg_x")
+        return chosen
 
     def teacher_forcing(self, epoch: int) -> float:
         """Teacher-forcing probability at (0-based) ``epoch``."""
         if self.teacher_forcing_epochs <= 0:
             return 0.0
         return self.teacher_forcing_start * max(0.0, 1.0 - epoch / self.teacher_forcing_epochs)
+
+
+def _valid_device(name: str) -> bool:
+    if name in ("cpu", "cuda", "auto"):
+        return True
+    return name.startswith("cuda:") and name[5:].isdigit()
+
+
+def resolve_device(name: str) -> torch.device:
+    """The torch device of a config's ``device`` (``auto``: cuda when available, else cpu).
+
+    Raises:
+        ConfigError: cuda asked for but not available.
+    """
+    if name == "auto":
+        name = "cuda" if torch.cuda.is_available() else "cpu"
+    if name.startswith("cuda") and not torch.cuda.is_available():
+        raise ConfigError(f"device {name!r} asked for, but torch sees no CUDA device")
+    return torch.device(name)
 
 
 def _positive(cfg: Any, names: Sequence[str]) -> None:
@@ -202,6 +260,12 @@ def train_config_from_dict(cls: type, data: dict[str, Any]) -> Any:
     model_cls = CAEConfig if cls is CAETrainConfig else PathLSTMConfig
     for key, sub_cls in _NESTED.items():
         if key in values and isinstance(values[key], dict):
+            if sub_cls is EnvironmentConfig:  # may name a preset (paper, varied)
+                try:
+                    values[key] = environment_config_from_dict(values[key])
+                except ValueError as exc:
+                    raise ConfigError(f"bad environment: {exc}") from exc
+                continue
             values[key] = config_from_dict(model_cls if sub_cls is None else sub_cls,
                                            values[key])
     try:
@@ -275,9 +339,15 @@ class TrainResult:
     best: dict[str, float]
 
 
-def _seed_all(seed: int) -> None:
+def _seed_all(seed: int, device: torch.device | None = None) -> None:
     torch.manual_seed(seed)
-    torch.use_deterministic_algorithms(True)
+    if device is not None and device.type == "cuda":
+        # cuBLAS needs this workspace setting to be deterministic; some CUDA kernels (e.g. the
+        # backward of grid_sample) have no deterministic variant: warn instead of failing.
+        os.environ.setdefault("CUBLAS_WORKSPACE_CONFIG", ":4096:8")
+        torch.use_deterministic_algorithms(True, warn_only=True)
+    else:
+        torch.use_deterministic_algorithms(True)
 
 
 def _epoch_generator(seed: int, epoch: int) -> torch.Generator:
@@ -369,7 +439,7 @@ def cae_images(config: CAETrainConfig, cache_dir: Path | None = None,
     """float32 ``[num_images + val_images, 100, 100]`` random environment images (cached)."""
     n = config.num_images + config.val_images
     base = CAE_IMAGE_SEED_BASE + config.seed * 1_000_000
-    key = f"images_{base}_{n}_{abs(hash(config.environment)) % 10**8}.npz"
+    key = f"images_{base}_{n}_{config.environment.digest()}.npz"
     if cache_dir is not None and (cache_dir / key).is_file():
         with np.load(cache_dir / key) as data:
             return data["images"]
@@ -506,14 +576,12 @@ class MapSamplesLike(Protocol):
 
 def mirror_image(image: np.ndarray) -> np.ndarray:
     """An image ``[..., N, N]`` (rows = y) mirrored across y = -x: ``image[::-1, ::-1].T``."""
-    img = np.asarray(image)
-    return np.ascontiguousarray(np.swapaxes(img[..., ::-1, ::-1], -1, -2))
+    return SYMMETRY["mirror_y_neg_x"].image(image)
 
 
 def mirror_points(points: np.ndarray) -> np.ndarray:
     """Points ``[..., 2]`` (network frame) mirrored across y = -x: ``(x, y) -> (-y, -x)``."""
-    p = np.asarray(points)
-    return np.stack([-p[..., 1], -p[..., 0]], axis=-1)
+    return SYMMETRY["mirror_y_neg_x"].points(points)
 
 
 def clearance_field(image: np.ndarray) -> np.ndarray:
@@ -536,7 +604,8 @@ class LSTMData:
     """Training and validation tensors of the LSTM (network frame).
 
     Attributes:
-        images: float32 ``[M, 100, 100]`` map images (mirrored maps appended).
+        images: float32 ``[M, 100, 100]`` map images (the originals, then one block of
+            transformed copies per augmentation symmetry).
         codes: float32 ``[M, 108]`` their CAE codes.
         clearance: float32 ``[M, 1, 100, 100]`` signed clearance fields.
         map_index: int64 ``[N]`` map of each training path.
@@ -590,10 +659,10 @@ def prepare_lstm_data(samples: Sequence[MapSamplesLike], cae: CAE,
         train_paths.append(net[t])
         train_maps.append(np.full(t.size, m))
     n_maps = len(samples)
-    if config.mirror_augment:
-        images += [mirror_image(img) for img in images[:n_maps]]
-        train_paths += [mirror_points(p) for p in train_paths[:n_maps]]
-        train_maps += [tm + n_maps for tm in train_maps[:n_maps]]
+    for k, sym in enumerate(config.symmetries, start=1):
+        images += [sym.image(img) for img in images[:n_maps]]
+        train_paths += [sym.points(p) for p in train_paths[:n_maps]]
+        train_maps += [tm + k * n_maps for tm in train_maps[:n_maps]]
     t_max = max(p.shape[1] for p in train_paths) + config.extra_goal_steps
     padded, lengths = [], []
     for p in train_paths:
@@ -624,7 +693,7 @@ def _collision_term(pred: torch.Tensor, starts: torch.Tensor, mask: torch.Tensor
         fields: ``[B, 1, N, N]`` clearance fields of each query's map.
     """
     nodes = torch.cat([starts[:, None], pred], dim=1)
-    t = (torch.arange(samples, dtype=pred.dtype) + 1) / samples           # (0, 1]
+    t = (torch.arange(samples, dtype=pred.dtype, device=pred.device) + 1) / samples  # (0, 1]
     a, b = nodes[:, :-1, None], nodes[:, 1:, None]                        # [B, S, 1, 2]
     pts = a + (b - a) * t[None, None, :, None]                            # [B, S, K, 2]
     grid = pts.reshape(pts.shape[0], -1, 1, 2)
@@ -636,27 +705,43 @@ def _collision_term(pred: torch.Tensor, starts: torch.Tensor, mask: torch.Tensor
     return (hinge * w).sum() / w.sum().clamp_min(1.0)
 
 
+def _batch_codes(data: LSTMData, maps: torch.Tensor, encoder: CAE | None) -> torch.Tensor:
+    """Codes ``[B, 108]`` of the maps ``maps [B]``: stored, or encoded now (with gradients)
+    by a fine-tuned ``encoder`` from ``data.images`` (each distinct map encoded once)."""
+    if encoder is None:
+        return data.codes[maps]
+    unique, inverse = torch.unique(maps, return_inverse=True)
+    device = next(encoder.parameters()).device
+    images = torch.from_numpy(data.images[unique.cpu().numpy()]).to(device)
+    return encoder.encode(images)[inverse]
+
+
 def lstm_loss(lstm: PathLSTM, data: LSTMData, idx: torch.Tensor, config: LSTMTrainConfig,
-              tf_prob: float, gen: torch.Generator | None
+              tf_prob: float, gen: torch.Generator | None, encoder: CAE | None = None
               ) -> tuple[torch.Tensor, dict[str, float]]:
     """Closed-loop loss of the training paths ``idx``: accumulated squared node error (+ terms).
 
-    Returns the loss and its parts (``node_mse``, ``collision``).
+    ``encoder``: the CAE being fine-tuned (codes computed from the images, with gradients), or
+    None for the stored codes. Random draws are made on the CPU with ``gen``, then moved to the
+    data's device. Returns the loss and its parts (``node_mse``, ``collision``).
     """
+    device = data.paths.device
+    idx = idx.to(device)
     lengths = data.lengths[idx]
     extra = config.extra_goal_steps
     steps = int(lengths.max()) - 1 + extra
     paths = data.paths[idx, :steps + 1]
-    codes = data.codes[data.map_index[idx]]
+    codes = _batch_codes(data, data.map_index[idx], encoder)
     starts, targets = paths[:, 0], paths[:, 1:]
-    goals = paths[torch.arange(paths.shape[0]), lengths - 1]
-    mask = torch.arange(steps)[None, :] < (lengths[:, None] - 1 + extra)      # [B, S]
+    goals = paths[torch.arange(paths.shape[0], device=device), lengths - 1]
+    mask = torch.arange(steps, device=device)[None, :] < (lengths[:, None] - 1 + extra)  # [B, S]
     teacher = teacher_mask = noise = None
     if tf_prob > 0:
         teacher = targets
-        teacher_mask = torch.rand(mask.shape, generator=gen) < tf_prob
+        teacher_mask = (torch.rand(mask.shape, generator=gen) < tf_prob).to(device)
     if config.feedback_noise_std > 0:
-        noise = torch.randn(targets.shape, generator=gen) * config.feedback_noise_std
+        noise = (torch.randn(targets.shape, generator=gen)
+                 * config.feedback_noise_std).to(device)
     pred = lstm.rollout(codes, starts, goals, steps, teacher=teacher, teacher_mask=teacher_mask,
                         feedback_noise=noise, detach_feedback=config.detach_feedback)
     sq = ((pred - targets) ** 2).sum(-1)
@@ -682,22 +767,53 @@ def validate_lstm(model: PathModel, data: LSTMData, config: LSTMTrainConfig) -> 
     """
     from lstm_planner_core.evaluate import paths_free_world
     lstm = model.lstm.eval()
+    device = data.codes.device
     recaller = Recaller(model, config.recall)
     errs, free, reached = [], [], []
     for m, (starts, goals, paths) in enumerate(data.val):
         steps = paths.shape[1] - 1
         with torch.no_grad():
             codes = data.codes[m:m + 1].expand(starts.shape[0], -1)
-            pred = lstm.rollout(codes, torch.from_numpy(starts).float(),
-                                torch.from_numpy(goals).float(), steps).double().numpy()
+            pred = lstm.rollout(codes, torch.from_numpy(starts).float().to(device),
+                                torch.from_numpy(goals).float().to(device),
+                                steps).double().cpu().numpy()
         errs.append(np.linalg.norm(pred - paths[:, 1:], axis=-1).mean(axis=1))
-        res = recaller.recall_batch(starts, goals, codes=data.codes[m].numpy())
+        res = recaller.recall_batch(starts, goals, codes=data.codes[m].cpu().numpy())
         world = data.frames[m].net_to_world(res.paths)
         free.append(paths_free_world(data.occupancies[m], world, res.lengths, config.blocking))
         reached.append(res.reached_goal)
     return {"val_node_error": float(np.concatenate(errs).mean()),
             "val_free_rate": float(np.concatenate(free).mean()),
             "val_reached_rate": float(np.concatenate(reached).mean())}
+
+
+def _data_to(data: LSTMData, device: torch.device) -> LSTMData:
+    """``data`` with its tensors on ``device`` (the same object's tensors on the CPU)."""
+    return dataclasses.replace(data, codes=data.codes.to(device),
+                               clearance=data.clearance.to(device),
+                               map_index=data.map_index.to(device),
+                               paths=data.paths.to(device), lengths=data.lengths.to(device))
+
+
+def _encode_all(cae: CAE, images: np.ndarray, chunk: int = 500) -> torch.Tensor:
+    """Codes float32 ``[M, 108]`` of images ``[M, 100, 100]`` (no gradients, CAE's device)."""
+    device = next(cae.parameters()).device
+    with torch.no_grad():
+        return torch.cat([cae.encode(torch.from_numpy(images[i:i + chunk]).to(device)).float()
+                          for i in range(0, images.shape[0], chunk)])
+
+
+def finetuned_cae_dict(cae: CAE, base: dict[str, Any], data_manifest: str) -> dict[str, Any]:
+    """The CAE checkpoint dict ``base`` with the fine-tuned weights of ``cae``.
+
+    Its config and provenance (the CAE's own training) are kept; ``metrics`` gains
+    ``finetuned_with_lstm: True`` and ``data_manifest`` names the LSTM data it was tuned on.
+    """
+    out = {k: v for k, v in base.items() if k != "resume"}
+    out["state_dict"] = {k: v.detach().cpu().clone() for k, v in cae.state_dict().items()}
+    out["metrics"] = {**dict(base.get("metrics", {})), "finetuned_with_lstm": True}
+    out["data_manifest"] = data_manifest
+    return out
 
 
 def _better(row: dict[str, float], best: dict[str, float]) -> bool:
@@ -733,7 +849,8 @@ def train_lstm(samples: Sequence[MapSamplesLike], cae_checkpoint: dict[str, Any]
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     set_torch_threads(config.num_threads)
-    _seed_all(config.seed)
+    device = resolve_device(config.device)
+    _seed_all(config.seed, device)
     state = _resume_state(resume, KIND_LSTM)
     if state is not None:
         if state.get("data_manifest", "") != data_manifest:
@@ -744,9 +861,15 @@ def train_lstm(samples: Sequence[MapSamplesLike], cae_checkpoint: dict[str, Any]
     if cae.config.code_size != config.model.code_size:
         raise ConfigError(f"the CAE makes {cae.config.code_size}-d codes, the LSTM config "
                           f"expects {config.model.code_size}")
-    data = prepare_lstm_data(samples, cae, config)
-    lstm = PathLSTM(config.model)
-    opt, sched = _optimizer_and_schedule(lstm.parameters(), config.learning_rate,
+    data = _data_to(prepare_lstm_data(samples, cae, config), device)
+    lstm = PathLSTM(config.model).to(device)
+    encoder = cae.to(device) if config.finetune_encoder else None
+    groups: list[dict[str, Any]] = [{"params": list(lstm.parameters())}]
+    if encoder is not None:
+        groups.append({"params": list(encoder.encoder.parameters()),
+                       "lr": config.encoder_learning_rate})
+    trained = [p for g in groups for p in g["params"]]
+    opt, sched = _optimizer_and_schedule(groups, config.learning_rate,
                                          config.epochs, config.lr_schedule, config.min_lr_factor)
     history: list[dict[str, float]] = []
     best: dict[str, float] = {}
@@ -771,17 +894,20 @@ def train_lstm(samples: Sequence[MapSamplesLike], cae_checkpoint: dict[str, Any]
                         desc=f"lstm {epoch + 1}/{config.epochs}")
         for lo in bar:
             loss, parts = lstm_loss(lstm, data, perm[lo:lo + config.batch_size], config,
-                                    tf_prob, gen)
+                                    tf_prob, gen, encoder)
             opt.zero_grad(set_to_none=True)
             loss.backward()
             if config.grad_clip > 0:
-                torch.nn.utils.clip_grad_norm_(lstm.parameters(), config.grad_clip)
+                torch.nn.utils.clip_grad_norm_(trained, config.grad_clip)
             opt.step()
             for key, value in parts.items():
                 sums[key] = sums.get(key, 0.0) + value
             batches += 1
         lr = float(opt.param_groups[0]["lr"])
         sched.step()
+        if encoder is not None:
+            data = dataclasses.replace(data, codes=_encode_all(encoder, data.images))
+            cae_checkpoint = finetuned_cae_dict(encoder, cae_checkpoint, data_manifest)
         model = PathModel(cae=cae, lstm=lstm.eval(), metrics={}, data_manifest=data_manifest,
                           provenance=Provenance())
         row = {"epoch": epoch + 1, "lr": lr, "teacher_forcing": tf_prob}
@@ -816,5 +942,6 @@ def train_lstm(samples: Sequence[MapSamplesLike], cae_checkpoint: dict[str, Any]
 __all__ = ["CAETrainConfig", "LSTMTrainConfig", "TrainingRecipe", "TrainResult", "LSTMData",
            "load_recipe", "train_cae", "train_lstm", "prepare_lstm_data", "lstm_loss",
            "validate_lstm", "mirror_image", "mirror_points", "clearance_field", "cae_images",
+           "finetuned_cae_dict", "resolve_device",
            "train_config_from_dict", "train_config_to_dict", "write_learning_curve",
            "MapSamplesLike"]
