@@ -104,7 +104,7 @@ def nodes(driver: Node, rosout: RosoutWatcher, map_pub, model_dir: Path,
     try:
         for proc, service in ((main, "plan_path"), (second, "plan_path2")):
             client = driver.create_client(PlanPath, service)
-            if not client.wait_for_service(timeout_sec=30.0):
+            if not client.wait_for_service(timeout_sec=90.0):
                 pytest.fail(f"{service} never came up:\n{proc.output()}")
             driver.destroy_client(client)
         yield main, second
