@@ -70,7 +70,9 @@ def test_descriptors_carry_type_description_and_ranges():
     assert by_name["model_path"].read_only and by_name["device"].read_only
 
 
-def test_default_model_prefers_a_shipped_model_with_a_checkpoint(tmp_path, monkeypatch):
+def test_default_model_is_general_only_once_it_beats_paper(tmp_path, monkeypatch):
+    import json
+
     from lstm_planner_core.checkpoint import MODEL_FILE as CORE_MODEL_FILE
 
     from lstm_planner_ros import parameters
@@ -78,8 +80,12 @@ def test_default_model_prefers_a_shipped_model_with_a_checkpoint(tmp_path, monke
     share = tmp_path / "share"
     monkeypatch.setattr(parameters, "share_dir", lambda: share)
     assert default_model_path() == str(share / "models" / "paper")  # nothing installed
-    (share / "models" / "general").mkdir(parents=True)
+    general = share / "models" / "general"
+    general.mkdir(parents=True)
     (share / "models" / "paper").mkdir(parents=True)
-    assert default_model_path() == str(share / "models" / "general")
-    (share / "models" / "paper" / "model.pt").write_bytes(b"x")
-    assert default_model_path() == str(share / "models" / "paper")
+    (general / "model.pt").write_bytes(b"x")
+    assert default_model_path() == str(share / "models" / "paper")  # no metrics: not proven
+    (general / "metrics.json").write_text(json.dumps(
+        {"unseen": {"mean_success_rate": 0.9},
+         "baseline": {"unseen": {"mean_success_rate": 0.2}}}))
+    assert default_model_path() == str(general)

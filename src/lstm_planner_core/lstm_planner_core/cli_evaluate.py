@@ -4,7 +4,9 @@
              table on stdout, table3.csv, table3_examples.png (like Fig. 6)
     perturb  Fig. 8: map K's obstacles moved by up to +-d, collision rate vs d
              (perturb.csv, perturb.png)
-    unseen   Fig. 7: Table 3's protocol on new random maps (unseen.csv, unseen_examples.png)
+    unseen   Fig. 7: Table 3's protocol on new random maps (unseen.csv, unseen_examples.png);
+             --preset varied for the varied generator, --sampling anywhere for free start and
+             goal anywhere (unseen_anywhere.csv ...); per-map minimum, median and mean
     lengths  recalled path length vs the expert's and vs the shortest path (lengths.json)
     latency  single-query and batched recall time (latency.json)
 
@@ -48,7 +50,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
     t3 = sub.add_parser("table3", help="success rate per trained map (Table 3)",
                         formatter_class=argparse.ArgumentDefaultsHelpFormatter)
-    common(t3)
+    common(t3, data=False)
+    t3_maps = t3.add_mutually_exclusive_group(required=True)
+    t3_maps.add_argument("--data", type=Path, metavar="DIR",
+                         help="the dataset the model was trained on (its maps)")
+    t3_maps.add_argument("--maps", type=Path, metavar="DIR",
+                         help="or a directory of map YAML files (e.g. models/paper/maps)")
     t3.add_argument("--pairs", type=int, default=10_000, help="queries per map")
     t3.add_argument("--examples", type=int, default=8, help="paths drawn per map in the PNG")
     t3.set_defaults(func=run_table3)
@@ -68,6 +75,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     common(un, data=False)
     un.add_argument("--maps", type=int, default=20, help="new random maps")
     un.add_argument("--pairs", type=int, default=1000, help="queries per map")
+    un.add_argument("--preset", default="paper", help="map generator: paper or varied")
+    un.add_argument("--sampling", choices=("paper", "anywhere"), default="paper",
+                    help="paper = start in Cs, goal in Cg; anywhere = free points anywhere")
+    un.add_argument("--min-distance", type=float, default=0.2, metavar="M",
+                    help="anywhere: least start-goal distance (metres)")
     un.add_argument("--examples", type=int, default=8, help="paths drawn per map in the PNG")
     un.set_defaults(func=run_unseen)
 
@@ -123,17 +135,18 @@ def _summary(out: Path, name: str, payload: dict[str, Any]) -> None:
 
 
 def _report_runs(args: argparse.Namespace, name: str, runs: list[Any],
-                 maps: list[Any]) -> int:
-    from lstm_planner_core.evaluate import format_table, plot_examples, write_rows_csv
+                 maps: list[Any], extra: dict[str, Any] | None = None) -> int:
+    from lstm_planner_core.evaluate import (format_table, plot_examples, success_summary,
+                                            write_rows_csv)
     out = _out(args, name)
     rows = [r.evaluation for r in runs]
     print(format_table(rows))
     write_rows_csv(rows, out / f"{name}.csv")
     plot_examples(runs, maps, out / f"{name}_examples.png", examples=args.examples)
-    rates = [r.success_rate for r in rows]
+    spread = success_summary(rows)
     _summary(out, name, {"model": str(args.model), "pairs": args.pairs, "seed": args.seed,
-                         "mean_success_rate": sum(rates) / len(rates),
-                         "worst_success_rate": min(rates),
+                         **(extra or {}), **asdict(spread),
+                         "worst_success_rate": spread.min_success_rate,
                          "maps": [asdict(r) for r in rows]})
     print(f"wrote {out / f'{name}.csv'}, {out / f'{name}_examples.png'}")
     return 0
@@ -142,21 +155,33 @@ def _report_runs(args: argparse.Namespace, name: str, runs: list[Any],
 def run_table3(args: argparse.Namespace) -> int:
     """Table 3 on the dataset's maps."""
     from lstm_planner_core.evaluate import table3
+    from lstm_planner_core.cli_maps import read_map_dir
+    from lstm_planner_core.environments import Environment
     recaller, samples = _setup(args)
-    maps = [s.occupancy for s in samples]
+    if args.maps is not None:
+        items = read_map_dir(args.maps)
+        maps = [m.occupancy if isinstance(m, Environment) else m for m in items]
+    else:
+        maps = [s.occupancy for s in samples]
     runs = table3(recaller, maps, pairs=args.pairs, seed=args.seed)
-    return _report_runs(args, "table3", runs, maps)
+    source = {"maps_dir": str(args.maps)} if args.maps is not None else {"data": str(args.data)}
+    return _report_runs(args, "table3", runs, maps, source)
 
 
 def run_unseen(args: argparse.Namespace) -> int:
     """Table 3's protocol on new random maps."""
-    from lstm_planner_core.environments import generate_environment
-    from lstm_planner_core.evaluate import UNSEEN_SEED_BASE, unseen
+    from lstm_planner_core.environments import environment_preset
+    from lstm_planner_core.evaluate import unseen, unseen_environments
+    if args.maps < 1 or args.pairs < 1:
+        raise UserError("--maps and --pairs must be >= 1")
+    config = environment_preset(args.preset)
     recaller, _ = _setup(args)
-    runs = unseen(recaller, maps=args.maps, pairs=args.pairs, seed=args.seed)
-    maps = [generate_environment(UNSEEN_SEED_BASE + args.seed * 1000 + i).occupancy
-            for i in range(args.maps)]
-    return _report_runs(args, "unseen", runs, maps)
+    runs = unseen(recaller, maps=args.maps, pairs=args.pairs, seed=args.seed, config=config,
+                  sampling=args.sampling, min_distance_m=args.min_distance)
+    maps = [e.occupancy for e in unseen_environments(args.maps, args.seed, config)]
+    name = "unseen" if args.sampling == "paper" else "unseen_anywhere"
+    return _report_runs(args, name, runs, maps, {"preset": args.preset,
+                                                "sampling": args.sampling})
 
 
 def run_perturb(args: argparse.Namespace) -> int:

@@ -22,26 +22,12 @@ from typing import Any, TextIO
 import numpy as np
 
 from lstm_planner_core.cli import UserError
+# The default model is chosen in one place (models.py); re-exported for cli_benchmark.
+from lstm_planner_core.models import SHIPPED_MODEL_NAMES, default_model_dir  # noqa: F401
 from lstm_planner_core.occupancy_map import BlockingConfig, OccupancyMap
 from lstm_planner_core.planner_types import PlanResult
 
 QUERY_COLUMNS = ("start_x", "start_y", "goal_x", "goal_y")
-SHIPPED_MODEL_NAMES = ("general", "paper")
-"""Shipped models under ``models/``, most general first."""
-
-
-def default_model_dir() -> Path:
-    """The shipped model: ``models/general`` if present, else ``models/paper``.
-
-    Looked up under the current directory and the source checkout this module lives in; when
-    neither has one, ``models/paper`` under the current directory (so the error names it).
-    """
-    roots = [Path.cwd() / "models", Path(__file__).resolve().parents[3] / "models"]
-    for name in SHIPPED_MODEL_NAMES:
-        for root in roots:
-            if (root / name).is_dir():
-                return root / name
-    return roots[0] / SHIPPED_MODEL_NAMES[-1]
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -63,8 +49,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         help="CSV with header start_x,start_y,goal_x,goal_y (metres); planned "
                              "as one batch (instead of --start/--goal)")
     parser.add_argument("--model", type=Path, default=None, metavar="DIR",
-                        help="model directory (default: the shipped model, models/general if "
-                             "present, else models/paper)")
+                        help="model directory (default: the shipped model: models/general once "
+                             "its metrics.json shows it beating models/paper on unseen "
+                             "maps, else models/paper)")
     parser.add_argument("--no-repair", action="store_true",
                         help="network only: SUCCESS iff the network's path is collision-free, "
                              "the network's path is returned either way")

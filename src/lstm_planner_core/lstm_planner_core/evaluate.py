@@ -4,7 +4,9 @@ Success of a query (Table 3) = the recalled polyline start -> nodes -> goal touc
 cell of the full-resolution map (the exact closed-square check of
 :mod:`lstm_planner_core.collision`); the network alone, no repair. Queries are drawn uniformly
 from the paper's start region Cs and goal region Cg with a seeded generator, so every figure is
-reproducible from its command.
+reproducible from its command. On unseen maps the queries may also be drawn anywhere in free
+space (``sampling="anywhere"``, as the dataset builder draws them), and the spread over maps
+is reported (:func:`success_summary`: minimum, median and mean per-map success).
 """
 
 from __future__ import annotations
@@ -128,6 +130,59 @@ def random_queries(n: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
     return START_REGION.sample(rng, n), GOAL_REGION.sample(rng, n)
 
 
+def anywhere_queries(occupancy: OccupancyMap, n: int, seed: int,
+                     blocking: BlockingConfig = BlockingConfig(),
+                     min_distance_m: float = 0.2) -> tuple[np.ndarray, np.ndarray]:
+    """``n`` seeded pairs of free points anywhere in the map, at least ``min_distance_m``
+    apart (the dataset's ``anywhere`` sampling): float64 ``[n, 2]`` each (metres)."""
+    from lstm_planner_core.dataset import sample_pairs
+    rng = np.random.default_rng(seed)
+    return sample_pairs(occupancy, occupancy.blocked(blocking), n, "anywhere", rng,
+                        min_distance_m)
+
+
+@dataclass(frozen=True)
+class SuccessSummary:
+    """The spread of per-map success rates.
+
+    Attributes:
+        map_count: number of maps.
+        queries: queries over all maps.
+        mean_success_rate: mean of the per-map rates.
+        median_success_rate: median of the per-map rates.
+        min_success_rate: the worst map's rate.
+        max_success_rate: the best map's rate.
+        pooled_success_rate: successes / queries over all maps.
+    """
+
+    map_count: int
+    queries: int
+    mean_success_rate: float
+    median_success_rate: float
+    min_success_rate: float
+    max_success_rate: float
+    pooled_success_rate: float
+
+
+def success_summary(rows: Sequence[MapEvaluation]) -> SuccessSummary:
+    """Minimum, median, mean (and pooled) success over the maps of ``rows``.
+
+    Raises:
+        ValueError: no rows.
+    """
+    if not rows:
+        raise ValueError("no maps to summarise")
+    rates = np.array([r.success_rate for r in rows], dtype=np.float64)
+    queries = np.array([r.queries for r in rows], dtype=np.float64)
+    return SuccessSummary(map_count=len(rows), queries=int(queries.sum()),
+                          mean_success_rate=float(rates.mean()),
+                          median_success_rate=float(np.median(rates)),
+                          min_success_rate=float(rates.min()),
+                          max_success_rate=float(rates.max()),
+                          pooled_success_rate=float((rates * queries).sum()
+                                                    / max(queries.sum(), 1.0)))
+
+
 def table3(recaller: Recaller, maps: Sequence[OccupancyMap], pairs: int = 10_000,
            seed: int = 0, blocking: BlockingConfig = BlockingConfig(),
            names: Sequence[str] | None = None) -> list[MapRun]:
@@ -155,7 +210,7 @@ class PerturbRow:
     maps)."""
 
     max_shift_m: float
-    maps: int
+    map_count: int
     queries: int
     collision_rate: float
     collision_rate_std: float
@@ -180,14 +235,39 @@ def perturb_curve(recaller: Recaller, env: Environment, shifts_m: Sequence[float
     return rows
 
 
+def unseen_environments(maps: int = 20, seed: int = 0,
+                        config: EnvironmentConfig = EnvironmentConfig()) -> list[Environment]:
+    """The unseen evaluation maps: generator seeds ``UNSEEN_SEED_BASE + seed * 1000 + i``."""
+    return [generate_environment(UNSEEN_SEED_BASE + seed * 1000 + i, config)
+            for i in range(maps)]
+
+
 def unseen(recaller: Recaller, maps: int = 20, pairs: int = 1000, seed: int = 0,
            config: EnvironmentConfig = EnvironmentConfig(),
-           blocking: BlockingConfig = BlockingConfig()) -> list[MapRun]:
-    """Fig. 7: the same protocol as Table 3 on new random maps (seeds never trained on)."""
-    envs = [generate_environment(UNSEEN_SEED_BASE + seed * 1000 + i, config)
-            for i in range(maps)]
-    return table3(recaller, [e.occupancy for e in envs], pairs, seed + 1, blocking,
-                  names=[f"unseen{e.seed}" for e in envs])
+           blocking: BlockingConfig = BlockingConfig(), sampling: str = "paper",
+           min_distance_m: float = 0.2) -> list[MapRun]:
+    """Fig. 7: the same protocol as Table 3 on new random maps (seeds never trained on).
+
+    Args:
+        sampling: ``paper`` (Cs -> Cg, Table 3's queries) or ``anywhere`` (free start and goal
+            anywhere, at least ``min_distance_m`` apart).
+
+    Raises:
+        ValueError: unknown sampling.
+    """
+    envs = unseen_environments(maps, seed, config)
+    names = [f"unseen{e.seed}" for e in envs]
+    if sampling == "paper":
+        return table3(recaller, [e.occupancy for e in envs], pairs, seed + 1, blocking,
+                      names=names)
+    if sampling != "anywhere":
+        raise ValueError(f"sampling must be paper or anywhere, got {sampling!r}")
+    runs = []
+    for i, (env, name) in enumerate(zip(envs, names)):
+        starts, goals = anywhere_queries(env.occupancy, pairs, (seed + 1) * 1000 + i, blocking,
+                                         min_distance_m)
+        runs.append(evaluate_queries(recaller, env.occupancy, starts, goals, name, blocking))
+    return runs
 
 
 @dataclass(frozen=True)
@@ -347,9 +427,10 @@ def format_table(rows: Sequence[MapEvaluation]) -> str:
                      f"{100 * r.reached_rate:>11.2f}{r.mean_length_m:>10.3f}"
                      f"{r.mean_nodes:>7.2f}")
     if rows:
-        rates = [r.success_rate for r in rows]
-        lines.append(f"{'mean':<14}{'':>9}{100 * float(np.mean(rates)):>11.2f}")
-        lines.append(f"{'worst':<14}{'':>9}{100 * float(np.min(rates)):>11.2f}")
+        summary = success_summary(rows)
+        lines.append(f"{'mean':<14}{summary.queries:>9}{100 * summary.mean_success_rate:>11.2f}")
+        lines.append(f"{'median':<14}{'':>9}{100 * summary.median_success_rate:>11.2f}")
+        lines.append(f"{'worst':<14}{'':>9}{100 * summary.min_success_rate:>11.2f}")
     return "\n".join(lines)
 
 

@@ -16,14 +16,13 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
+from lstm_planner_core.models import SHIPPED_MODEL_NAMES, choose_model  # noqa: F401
 from lstm_planner_core.occupancy_map import BlockingConfig
 from lstm_planner_core.planner import PlannerConfig
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 ParameterType)
 
 PACKAGE = "lstm_planner_ros"
-# Shipped models installed in share/lstm_planner_ros/models/, most general first.
-SHIPPED_MODEL_NAMES = ("general", "paper")
 # The checkpoint file inside a model directory (lstm_planner_core.checkpoint.MODEL_FILE).
 MODEL_FILE = "model.pt"
 
@@ -135,17 +134,13 @@ def share_dir() -> Path | None:
 
 
 def default_model_path() -> str:
-    """The shipped model installed in share/: the first of SHIPPED_MODEL_NAMES holding a
-    model.pt, else the first that exists, else where the last would be (so the start-up error
+    """The shipped model installed in share/, chosen by the core's one rule
+    (:func:`lstm_planner_core.models.choose_model`: ``general`` once its metrics show it
+    beating ``paper`` on unseen maps, else ``paper``, also when absent, so the start-up error
     says where it looked)."""
     share = share_dir()
     models = (share if share is not None else Path("share") / PACKAGE) / "models"
-    candidates = [models / name for name in SHIPPED_MODEL_NAMES]
-    for test in (lambda p: (p / MODEL_FILE).is_file(), Path.is_dir):
-        for path in candidates:
-            if test(path):
-                return str(path)
-    return str(candidates[-1])
+    return str(choose_model(models).path)
 
 
 def default_values() -> dict[str, Any]:

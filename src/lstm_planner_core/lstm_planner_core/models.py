@@ -1,0 +1,110 @@
+"""Which shipped model plans by default: the one place that decides (CLI and ROS node alike).
+
+Shipped models live in ``models/<name>/`` (a checkout) or ``share/lstm_planner_ros/models/
+<name>/`` (an install), each a directory with ``model.pt``, ``MODEL_CARD.md`` and
+``metrics.json``. ``models/paper`` is the paper-protocol model; ``models/general`` (trained on
+many varied maps, ``scripts/train_general.sh``) becomes the default only once it is proven
+better on maps neither model saw: its ``metrics.json`` must hold, for the same unseen
+Cs -> Cg evaluation, its own per-map mean success and the paper model's::
+
+    {"unseen": {"mean_success_rate": 0.97, ...},
+     "baseline": {"model": "models/paper", "unseen": {"mean_success_rate": 0.2, ...}}}
+
+and its mean must be higher. A missing, unreadable or incomplete ``metrics.json`` keeps the
+paper model (so a half-finished training run never becomes the default by accident).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+from lstm_planner_core.checkpoint import MODEL_FILE
+
+GENERAL = "general"
+PAPER = "paper"
+SHIPPED_MODEL_NAMES = (GENERAL, PAPER)
+"""Shipped models, most general first."""
+METRICS_FILE = "metrics.json"
+"""Machine-readable figures of a shipped model (written by scripts/train_general.sh)."""
+PROMOTION_METRIC = ("unseen", "mean_success_rate")
+"""The figure compared: mean per-map network-only success on unseen maps, Cs -> Cg."""
+
+
+@dataclass(frozen=True)
+class ModelChoice:
+    """The default model and why.
+
+    Attributes:
+        path: the chosen model directory (it may not exist when nothing is shipped).
+        name: ``general`` or ``paper``.
+        reason: one line, for logs.
+    """
+
+    path: Path
+    name: str
+    reason: str
+
+
+def _metric(data: object, keys: tuple[str, ...]) -> float | None:
+    for key in keys:
+        if not isinstance(data, dict) or key not in data:
+            return None
+        data = data[key]
+    if isinstance(data, bool) or not isinstance(data, (int, float)) or not math.isfinite(data):
+        return None
+    return float(data)
+
+
+def general_beats_paper(general_dir: Path) -> tuple[bool, str]:
+    """Whether ``general_dir``'s model.pt exists and its metrics.json shows it beating the
+    paper model on unseen maps (see the module docstring), and the reason."""
+    if not (general_dir / MODEL_FILE).is_file():
+        return False, f"no {MODEL_FILE} in {general_dir}"
+    try:
+        data = json.loads((general_dir / METRICS_FILE).read_text(encoding="utf-8"))
+    except (OSError, ValueError) as exc:
+        return False, f"no readable {METRICS_FILE} in {general_dir} ({exc})"
+    own = _metric(data, PROMOTION_METRIC)
+    base = _metric(data, ("baseline",) + PROMOTION_METRIC)
+    if own is None or base is None:
+        return False, (f"{general_dir / METRICS_FILE} lacks {'.'.join(PROMOTION_METRIC)} or "
+                       f"baseline.{'.'.join(PROMOTION_METRIC)}")
+    if own > base:
+        return True, f"general {100 * own:.2f}% > paper {100 * base:.2f}% on unseen maps"
+    return False, f"general {100 * own:.2f}% <= paper {100 * base:.2f}% on unseen maps"
+
+
+def choose_model(models_root: Path) -> ModelChoice:
+    """The default model under one ``models`` directory: ``general`` when it beats ``paper``
+    (:func:`general_beats_paper`), else ``paper`` (also when that does not exist, so the
+    caller's error names where it looked)."""
+    general = models_root / GENERAL
+    ok, reason = general_beats_paper(general)
+    if ok:
+        return ModelChoice(general, GENERAL, reason)
+    return ModelChoice(models_root / PAPER, PAPER, reason)
+
+
+def default_model_dir(roots: list[Path] | None = None) -> Path:
+    """The default shipped model directory of a checkout.
+
+    Args:
+        roots: ``models`` directories searched in order; default: ``./models``, then the
+            ``models`` of the source checkout this module lives in. The first root whose
+            choice (:func:`choose_model`) exists as a directory decides; when none does,
+            ``<first root>/paper`` (so the caller's error names it).
+    """
+    if roots is None:
+        roots = [Path.cwd() / "models", Path(__file__).resolve().parents[3] / "models"]
+    for root in roots:
+        choice = choose_model(root)
+        if choice.path.is_dir():
+            return choice.path
+    return roots[0] / PAPER
+
+
+__all__ = ["ModelChoice", "SHIPPED_MODEL_NAMES", "METRICS_FILE", "PROMOTION_METRIC",
+           "general_beats_paper", "choose_model", "default_model_dir"]
