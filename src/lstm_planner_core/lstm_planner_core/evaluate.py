@@ -210,7 +210,7 @@ class PerturbRow:
     maps)."""
 
     max_shift_m: float
-    map_count: int
+    maps: int
     queries: int
     collision_rate: float
     collision_rate_std: float
