@@ -34,14 +34,14 @@ lstm:
     bias: true                    # deviation
     init_range: 0.1
     output_mode: residual         # deviation
-  epochs: 300
+  epochs: 50                    # CPU budget of one session (2 cores); 300 was the first plan
   batch_size: 200
   learning_rate: 0.002
   lr_schedule: cosine             # deviation
   min_lr_factor: 0.02
   grad_clip: 1.0                  # deviation
   teacher_forcing_start: 0.5      # deviation: scheduled teacher forcing -> closed loop
-  teacher_forcing_epochs: 40
+  teacher_forcing_epochs: 12
   feedback_noise_std: 0.005       # deviation
   detach_feedback: false
   mirror_augment: true            # deviation: y = -x mirror keeps Cs and Cg in place
