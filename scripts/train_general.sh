@@ -1,0 +1,126 @@
+#!/usr/bin/env bash
+# Train models/general (issue 6) with one command, resumable at every step:
+#
+#   scripts/train_general.sh            # run (or continue) the whole pipeline
+#
+#   1 maps      MAPS varied-generator maps (seeds MAP_SEED..)          -> $DATA/maps
+#   2 dataset   PAIRS start/goal pairs per map, anywhere in free space,
+#               shortest_clearance teacher, resampled to NODES nodes   -> $DATA/dataset
+#   3 cae       train the CAE on varied images (recipe's cae section)  -> $WORK/cae
+#   4 lstm      train the LSTM (dihedral augmentation, device auto)    -> $WORK/lstm
+#   5 evaluate  unseen maps, paper and varied generator, Cs -> Cg and anywhere (per-map min,
+#               median, mean); the paper's 10 maps; Fig. 8 on training map 0; the same for
+#               BASELINE (models/paper) when it has a model.pt          -> $WORK/eval*/
+#   6 ship      model.pt, curves, recipe, metrics.json, MODEL_CARD.md   -> $OUT_MODEL
+#
+# Interrupted? Run it again: finished steps are skipped ($WORK/.done/<step>), the dataset build
+# and both trainings continue where they stopped (dataset manifest, last.pt). To redo a step,
+# delete its marker. Settings (environment variables, defaults in brackets):
+#   MAPS [1000] PAIRS [300] NODES [32] MAP_SEED [100000] WORKERS [0 = all cores]
+#   RECIPE [models/configs/general.yaml] THREADS [all cores] NICE [10]
+#   CAE_IMAGES, CAE_EPOCHS, LSTM_EPOCHS [the recipe's]   (smoke tests: make them tiny)
+#   EVAL_MAPS [20] EVAL_PAIRS [500] TABLE3_PAIRS [10000] PERTURB_MAPS [20] PERTURB_PAIRS [500]
+#   WORK [runs/general] DATA [data/general] OUT_MODEL [models/general] BASELINE [models/paper]
+# The pipeline runs the sources (src/), so no `make build` is needed first; the ROS node sees
+# the new model after `make build` installs models/ into share/.
+set -euo pipefail
+root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+cd "$root"
+
+MAPS="${MAPS:-1000}" PAIRS="${PAIRS:-300}" NODES="${NODES:-32}" MAP_SEED="${MAP_SEED:-100000}"
+WORKERS="${WORKERS:-0}" RECIPE="${RECIPE:-models/configs/general.yaml}"
+THREADS="${THREADS:-$(nproc)}" NICE="${NICE:-10}"
+CAE_IMAGES="${CAE_IMAGES:-}" CAE_EPOCHS="${CAE_EPOCHS:-}" LSTM_EPOCHS="${LSTM_EPOCHS:-}"
+EVAL_MAPS="${EVAL_MAPS:-20}" EVAL_PAIRS="${EVAL_PAIRS:-500}" TABLE3_PAIRS="${TABLE3_PAIRS:-10000}"
+PERTURB_MAPS="${PERTURB_MAPS:-20}" PERTURB_PAIRS="${PERTURB_PAIRS:-500}"
+WORK="${WORK:-runs/general}" DATA="${DATA:-data/general}"
+OUT_MODEL="${OUT_MODEL:-models/general}" BASELINE="${BASELINE:-models/paper}"
+
+done_dir="$WORK/.done"
+mkdir -p "$done_dir"
+log="$WORK/pipeline.log"
+
+# lstm-planner from the sources, in the project's environment, niced (the CPU is shared).
+lp() {
+  nice -n "$NICE" "$root/scripts/with_env.sh" bash -c \
+    'PYTHONPATH="$0/src/lstm_planner_core${PYTHONPATH:+:$PYTHONPATH}" exec python -m lstm_planner_core.cli "$@"' \
+    "$root" "$@"
+}
+
+step() {  # step NAME CMD...: run CMD unless NAME is marked done, then mark it
+  local name="$1"
+  shift
+  if [ -f "$done_dir/$name" ]; then
+    echo "== $name: done before (rm $done_dir/$name to redo)" | tee -a "$log"
+    return 0
+  fi
+  echo "== $name: $*" | tee -a "$log"
+  "$@" 2>&1 | tee -a "$log"
+  touch "$done_dir/$name"
+}
+
+opt() { [ -n "$2" ] && printf '%s %s' "$1" "$2" || true; }         # opt --flag VALUE-or-empty
+resume() { [ -f "$1/last.pt" ] && printf -- '--resume %s' "$1/last.pt" || true; }
+
+train_cae() {
+  # shellcheck disable=SC2046
+  lp train cae --config "$RECIPE" --out "$WORK/cae" --threads "$THREADS" --no-progress \
+    $(opt --images "$CAE_IMAGES") $(opt --epochs "$CAE_EPOCHS") $(resume "$WORK/cae")
+}
+
+train_lstm() {
+  # shellcheck disable=SC2046
+  lp train lstm --config "$RECIPE" --data "$DATA/dataset" --cae "$WORK/cae/model.pt" \
+    --out "$WORK/lstm" --threads "$THREADS" --no-progress \
+    $(opt --epochs "$LSTM_EPOCHS") $(resume "$WORK/lstm")
+}
+
+evaluate() {  # evaluate MODEL OUT_ROOT
+  local model="$1" out="$2"
+  lp evaluate unseen --model "$model" --preset paper --maps "$EVAL_MAPS" \
+    --pairs "$EVAL_PAIRS" --out "$out/unseen"
+  lp evaluate unseen --model "$model" --preset varied --maps "$EVAL_MAPS" \
+    --pairs "$EVAL_PAIRS" --out "$out/unseen_varied"
+  lp evaluate unseen --model "$model" --preset varied --sampling anywhere \
+    --maps "$EVAL_MAPS" --pairs "$EVAL_PAIRS" --out "$out/unseen_varied_anywhere"
+  lp evaluate table3 --model "$model" --maps models/paper/maps --pairs "$TABLE3_PAIRS" \
+    --out "$out/table3_paper_maps"
+}
+
+ship() {
+  mkdir -p "$OUT_MODEL"
+  cp "$WORK/lstm/model.pt" "$OUT_MODEL/model.pt"
+  for f in learning_curve.csv learning_curve.png recipe.yaml; do
+    [ -f "$WORK/lstm/$f" ] && cp "$WORK/lstm/$f" "$OUT_MODEL/lstm_$f"
+  done
+  for f in learning_curve.png reconstructions.png; do
+    [ -f "$WORK/cae/$f" ] && cp "$WORK/cae/$f" "$OUT_MODEL/cae_$f"
+  done
+  nice -n "$NICE" "$root/scripts/with_env.sh" bash -c \
+    'PYTHONPATH="$0/src/lstm_planner_core${PYTHONPATH:+:$PYTHONPATH}" exec python "$@"' \
+    "$root" scripts/general_model_card.py --work "$WORK" --model "$OUT_MODEL" \
+    --baseline "$BASELINE" --data "$DATA/dataset" --recipe "$RECIPE" \
+    --command "MAPS=$MAPS PAIRS=$PAIRS NODES=$NODES MAP_SEED=$MAP_SEED scripts/train_general.sh"
+}
+
+echo "== train_general $(date -u +%FT%TZ): MAPS=$MAPS PAIRS=$PAIRS NODES=$NODES" \
+  "RECIPE=$RECIPE WORK=$WORK DATA=$DATA OUT_MODEL=$OUT_MODEL" | tee -a "$log"
+step maps lp maps generate --out "$DATA/maps" --count "$MAPS" --seed "$MAP_SEED" \
+  --preset varied --quiet
+step dataset lp dataset build --out "$DATA/dataset" --maps "$DATA/maps" --pairs "$PAIRS" \
+  --sampling anywhere --teacher shortest_clearance --filter resample --nodes "$NODES" \
+  --workers "$WORKERS" --no-progress
+step cae train_cae
+step lstm train_lstm
+step eval evaluate "$WORK/lstm/model.pt" "$WORK/eval"
+step eval_perturb lp evaluate perturb --model "$WORK/lstm/model.pt" --data "$DATA/dataset" \
+  --map-index 0 --maps-per-shift "$PERTURB_MAPS" --pairs "$PERTURB_PAIRS" \
+  --out "$WORK/eval/perturb"
+if [ -f "$BASELINE/model.pt" ]; then
+  step eval_baseline evaluate "$BASELINE/model.pt" "$WORK/eval_baseline"
+else
+  echo "== eval_baseline: skipped, no $BASELINE/model.pt (general is not promoted without it)" \
+    | tee -a "$log"
+fi
+ship 2>&1 | tee -a "$log"
+echo "== done: $OUT_MODEL (commit it with its card)" | tee -a "$log"
