@@ -39,6 +39,7 @@ from lstm_planner_core.environments import GOAL_REGION, START_REGION, Box
 from lstm_planner_core.expert import ExpertConfig, ExpertPlanner, Teacher
 from lstm_planner_core.occupancy_map import OccupancyMap
 from lstm_planner_core.planner import LearnedPlanner
+from lstm_planner_core.plotting import pyplot, save_figure
 
 NETWORK_ONLY = "learned (network only)"
 GUARANTEE = "learned (guarantee)"
@@ -311,10 +312,7 @@ def markdown_table(report: BenchmarkReport) -> str:
 
 def save_png(report: BenchmarkReport, path: str | Path) -> None:
     """Latency, success and path-length ratio per method, side by side."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = pyplot()
     names = list(report.stats)
     labels = [n.replace(" (", "\n(").replace(" + ", "\n+ ") for n in names]
     fig, axes = plt.subplots(1, 3, figsize=(15, 4.5))
@@ -338,8 +336,7 @@ def save_png(report: BenchmarkReport, path: str | Path) -> None:
     fig.suptitle(f"lstm-planner benchmark: {len(report.map_names)} maps x "
                  f"{report.config.queries_per_map} queries", fontsize=10)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    save_figure(fig, path)
 
 
 def write_ompl_log(report: BenchmarkReport, path: str | Path) -> None:

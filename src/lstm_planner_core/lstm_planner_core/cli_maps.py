@@ -15,13 +15,13 @@ import os
 from pathlib import Path
 from typing import Sequence
 
-import numpy as np
 
 from lstm_planner_core.environments import (ENVIRONMENT_PRESETS, GOAL_REGION, START_REGION,
                                             Box, Environment, environment_preset,
                                             generate_environment)
 from lstm_planner_core.map_io import load_map, save_map
 from lstm_planner_core.occupancy_map import MapError, OccupancyMap
+from lstm_planner_core.plotting import draw_occupancy, pyplot, save_figure
 
 SIDECAR_SUFFIX = ".obstacles.json"
 SIDECAR_VERSION = 1
@@ -93,10 +93,9 @@ def read_map_dir(directory: str | os.PathLike) -> list[OccupancyMap | Environmen
 def draw_sheet(maps: Sequence[OccupancyMap | Environment], titles: Sequence[str],
                png_path: str | os.PathLike, show_regions: bool = True) -> Path:
     """Write a PNG sheet of maps (obstacles black, unknown grey, Cs/Cg outlined)."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
     from matplotlib.patches import Rectangle
+
+    plt = pyplot()
 
     n = len(maps)
     cols = min(5, n)
@@ -106,10 +105,7 @@ def draw_sheet(maps: Sequence[OccupancyMap | Environment], titles: Sequence[str]
         ax.axis("off")
     for ax, item, title in zip(axes.ravel(), maps, titles):
         occ = item.occupancy if isinstance(item, Environment) else item
-        x0, x1, y0, y1 = occ.extent_m
-        shade = np.where(occ.grid < 0, 0.6, np.where(occ.grid >= 50, 0.0, 1.0))
-        ax.imshow(shade, origin="lower", extent=(x0, x1, y0, y1), cmap="gray", vmin=0, vmax=1,
-                  interpolation="nearest")
+        draw_occupancy(ax, occ)
         if show_regions:
             for region, colour in ((START_REGION, "tab:green"), (GOAL_REGION, "tab:red")):
                 ax.add_patch(Rectangle((region.x_min, region.y_min),
@@ -121,11 +117,7 @@ def draw_sheet(maps: Sequence[OccupancyMap | Environment], titles: Sequence[str]
         ax.set_xticks([])
         ax.set_yticks([])
     fig.tight_layout()
-    out = Path(png_path)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=110)
-    plt.close(fig)
-    return out
+    return save_figure(fig, png_path)
 
 
 def _positive_int(text: str) -> int:

@@ -26,6 +26,7 @@ from lstm_planner_core.cli import UserError
 from lstm_planner_core.models import SHIPPED_MODEL_NAMES, default_model_dir  # noqa: F401
 from lstm_planner_core.occupancy_map import BlockingConfig, OccupancyMap
 from lstm_planner_core.planner_types import PlanResult
+from lstm_planner_core.plotting import draw_occupancy, pyplot, save_figure
 
 QUERY_COLUMNS = ("start_x", "start_y", "goal_x", "goal_y")
 
@@ -172,17 +173,11 @@ def read_queries(path: Path) -> tuple[np.ndarray, np.ndarray]:
 def save_plan_png(occupancy: OccupancyMap, blocking: BlockingConfig, starts_m: np.ndarray,
                   goals_m: np.ndarray, results: list[PlanResult], path: Path) -> None:
     """Draw the map (blocked cells dark, unknown grey) with every query's path into a PNG."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = pyplot()
     x0, x1, y0, y1 = occupancy.extent_m
-    shade = np.where(occupancy.blocked(blocking), 0.15, 1.0)
-    shade = np.where(occupancy.grid < 0, np.minimum(shade, 0.7), shade)
     width = 6.0 * min(2.0, max(0.5, (x1 - x0) / max(y1 - y0, 1e-9)))
     fig, ax = plt.subplots(figsize=(width, 6.0))
-    ax.imshow(shade, origin="lower", extent=(x0, x1, y0, y1), cmap="gray", vmin=0, vmax=1,
-              interpolation="nearest")
+    draw_occupancy(ax, occupancy, occupancy.blocked(blocking))
     colours = {"network": "tab:blue", "repair": "tab:orange", "fallback": "tab:purple"}
     for start, goal, result in zip(starts_m, goals_m, results):
         if result.path_m.shape[0] >= 2:
@@ -198,9 +193,6 @@ def save_plan_png(occupancy: OccupancyMap, blocking: BlockingConfig, starts_m: n
     ax.set_ylabel("y [m]")
     ax.set_aspect("equal")
     try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fig.savefig(path, dpi=120, bbox_inches="tight")
+        save_figure(fig, path, dpi=120, bbox_inches="tight")
     except OSError as exc:
         raise UserError(f"cannot write {path}: {exc.strerror or exc}") from exc
-    finally:
-        plt.close(fig)

@@ -24,6 +24,7 @@ from lstm_planner_core.environments import (GOAL_REGION, START_REGION, Box, Envi
                                             EnvironmentConfig, environment_from_obstacles,
                                             generate_environment, perturb_environment)
 from lstm_planner_core.occupancy_map import BlockingConfig, OccupancyMap
+from lstm_planner_core.plotting import draw_occupancy, pyplot, save_figure
 from lstm_planner_core.recall import BatchRecallResult, MapContext, Recaller
 
 UNSEEN_SEED_BASE = 20_000_000
@@ -437,9 +438,7 @@ def format_table(rows: Sequence[MapEvaluation]) -> str:
 def plot_examples(runs: Sequence[MapRun], maps: Sequence[OccupancyMap], path: str | Path,
                   examples: int = 8, blocking: BlockingConfig = BlockingConfig()) -> Path:
     """Fig. 6-like PNG: each map with some recalled paths (green free, red colliding)."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
     cols = min(5, len(runs))
     rows = int(np.ceil(len(runs) / max(cols, 1)))
     fig, axes = plt.subplots(rows, cols, figsize=(3.2 * cols, 3.3 * rows), squeeze=False)
@@ -448,8 +447,7 @@ def plot_examples(runs: Sequence[MapRun], maps: Sequence[OccupancyMap], path: st
     for i, (run, occ) in enumerate(zip(runs, maps)):
         ax = axes[i // cols][i % cols]
         x0, x1, y0, y1 = occ.extent_m
-        ax.imshow(occ.blocked(blocking), origin="lower", extent=(x0, x1, y0, y1),
-                  cmap="gray_r", vmin=0, vmax=1.5)
+        draw_occupancy(ax, occ, occ.blocked(blocking))
         for q in range(min(examples, len(run.paths))):
             p = run.paths.path(q)
             ax.plot(p[:, 0], p[:, 1], "-", color="tab:green" if run.success[q] else "tab:red",
@@ -461,18 +459,12 @@ def plot_examples(runs: Sequence[MapRun], maps: Sequence[OccupancyMap], path: st
         ax.set_xlim(x0, x1)
         ax.set_ylim(y0, y1)
     fig.tight_layout()
-    out = Path(path)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=110)
-    plt.close(fig)
-    return out
+    return save_figure(fig, path)
 
 
 def plot_perturb(rows: Sequence[PerturbRow], path: str | Path) -> Path:
     """Fig. 8-like PNG: collision rate vs the largest obstacle shift."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
     d = [r.max_shift_m for r in rows]
     rate = [100 * r.collision_rate for r in rows]
     std = [100 * r.collision_rate_std for r in rows]
@@ -482,11 +474,7 @@ def plot_perturb(rows: Sequence[PerturbRow], path: str | Path) -> Path:
     ax.set_ylabel("collision rate [%]")
     ax.grid(alpha=0.3)
     fig.tight_layout()
-    out = Path(path)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=110)
-    plt.close(fig)
-    return out
+    return save_figure(fig, path)
 
 
 def environment_of(samples: Any) -> Environment:

@@ -70,6 +70,7 @@ from lstm_planner_core.frames import NetworkFrame
 from lstm_planner_core.networks import (CAE, CAEConfig, ConfigError, PathLSTM, PathLSTMConfig,
                                         config_from_dict, set_torch_threads)
 from lstm_planner_core.occupancy_map import BlockingConfig, OccupancyMap
+from lstm_planner_core.plotting import pyplot, save_figure
 from lstm_planner_core.recall import RecallConfig, Recaller
 from lstm_planner_core.symmetry import AUGMENTATIONS, SYMMETRY, SquareSymmetry, augmentation
 
@@ -370,9 +371,7 @@ def write_learning_curve(history: list[dict[str, float]], out_dir: Path, title: 
     os.replace(tmp, out_dir / CURVE_CSV)
     if not png:
         return
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
     fig, axes = plt.subplots(1, len(panels), figsize=(5 * len(panels), 3.6), squeeze=False)
     epochs = [row["epoch"] for row in history]
     for ax, (ylabel, names) in zip(axes[0], panels):
@@ -387,8 +386,7 @@ def write_learning_curve(history: list[dict[str, float]], out_dir: Path, title: 
         ax.legend(fontsize=8)
     fig.suptitle(title)
     fig.tight_layout()
-    fig.savefig(out_dir / CURVE_PNG, dpi=110)
-    plt.close(fig)
+    save_figure(fig, out_dir / CURVE_PNG)
 
 
 def _plot_now(epoch: int, epochs: int, every: int) -> bool:
@@ -545,9 +543,7 @@ def train_cae(config: CAETrainConfig, out_dir: str | Path, resume: str | Path | 
 
 def _write_reconstructions(model: CAE, images: np.ndarray, path: Path) -> None:
     """Fig. 5-like PNG: held-out images (top) and their reconstructions (bottom)."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
     with torch.no_grad():
         recon = model(torch.from_numpy(images)).numpy()
     fig, axes = plt.subplots(2, images.shape[0], figsize=(2.4 * images.shape[0], 5),
@@ -557,8 +553,7 @@ def _write_reconstructions(model: CAE, images: np.ndarray, path: Path) -> None:
             axes[row][i].imshow(img, origin="lower", cmap="gray_r", vmin=0, vmax=1)
             axes[row][i].set_axis_off()
     fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
+    save_figure(fig, path, dpi=100)
 
 
 # --------------------------------------------------------------------------------------------

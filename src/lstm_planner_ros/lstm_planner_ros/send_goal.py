@@ -22,6 +22,7 @@ from collections.abc import Sequence
 import numpy as np
 from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped
 from lstm_planner_core.occupancy_map import OccupancyMap
+from lstm_planner_core.plotting import draw_occupancy, pyplot, save_figure
 from nav_msgs.msg import OccupancyGrid, Path
 from rcl_interfaces.msg import Log
 from rclpy.node import Node
@@ -135,16 +136,11 @@ def _run(node: Node, args: argparse.Namespace) -> int:
 
 def draw_png(path: str, occupancy: OccupancyMap | None, points: np.ndarray) -> None:
     """Draw the path (and the map, when known) to a PNG file."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
     pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
     fig, ax = plt.subplots(figsize=(5, 5), dpi=100)
     if occupancy is not None:
-        x0, x1, y0, y1 = occupancy.extent_m
-        shade = np.where(occupancy.grid < 0, 0.5, 1.0 - occupancy.grid / 100.0)
-        ax.imshow(shade, cmap="gray", vmin=0.0, vmax=1.0, origin="lower",
-                  extent=(x0, x1, y0, y1), interpolation="nearest")
+        draw_occupancy(ax, occupancy)
     ax.plot(pts[:, 0], pts[:, 1], "-o", color="tab:blue", markersize=3, linewidth=1.5)
     ax.plot(pts[:1, 0], pts[:1, 1], "s", color="tab:green", markersize=8, label="start")
     ax.plot(pts[-1:, 0], pts[-1:, 1], "*", color="tab:red", markersize=12, label="goal")
@@ -153,8 +149,7 @@ def draw_png(path: str, occupancy: OccupancyMap | None, points: np.ndarray) -> N
     ax.set_ylabel("y (m)")
     ax.legend(loc="upper right")
     fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
+    save_figure(fig, path, dpi=100)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
