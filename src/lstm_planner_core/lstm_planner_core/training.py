@@ -428,6 +428,22 @@ def _resume_state(resume_path: str | Path | None, kind: str) -> dict[str, Any] |
     return data
 
 
+def _restore(state: dict[str, Any] | None, model: torch.nn.Module, opt: Any, sched: Any
+             ) -> tuple[list[dict[str, float]], dict[str, float], int]:
+    """Load a resume state into model, optimiser and schedule.
+
+    Returns:
+        (history so far, best metrics so far, first epoch to run); empty and 0 for a fresh run.
+    """
+    if state is None:
+        return [], {}, 0
+    model.load_state_dict(state["state_dict"])
+    opt.load_state_dict(state["resume"]["optimizer"])
+    start_epoch = int(state["resume"]["epoch"]) + 1
+    _restart_schedule(sched, start_epoch)
+    return list(state["resume"]["history"]), dict(state["resume"]["best"]), start_epoch
+
+
 # --------------------------------------------------------------------------------------------
 # CAE
 
@@ -481,17 +497,7 @@ def train_cae(config: CAETrainConfig, out_dir: str | Path, resume: str | Path | 
     model = CAE(config.model)
     opt, sched = _optimizer_and_schedule(model.parameters(), config.learning_rate,
                                          config.epochs, "constant", 1.0)
-    history: list[dict[str, float]] = []
-    best: dict[str, float] = {}
-    start_epoch = 0
-    state = _resume_state(resume, KIND_CAE)
-    if state is not None:
-        model.load_state_dict(state["state_dict"])
-        opt.load_state_dict(state["resume"]["optimizer"])
-        history = list(state["resume"]["history"])
-        best = dict(state["resume"]["best"])
-        start_epoch = int(state["resume"]["epoch"]) + 1
-        _restart_schedule(sched, start_epoch)
+    history, best, start_epoch = _restore(_resume_state(resume, KIND_CAE), model, opt, sched)
     train_dict = train_config_to_dict(config)
     for epoch in range(start_epoch, config.epochs):
         model.train()
@@ -866,16 +872,7 @@ def train_lstm(samples: Sequence[MapSamplesLike], cae_checkpoint: dict[str, Any]
     trained = [p for g in groups for p in g["params"]]
     opt, sched = _optimizer_and_schedule(groups, config.learning_rate,
                                          config.epochs, config.lr_schedule, config.min_lr_factor)
-    history: list[dict[str, float]] = []
-    best: dict[str, float] = {}
-    start_epoch = 0
-    if state is not None:
-        lstm.load_state_dict(state["state_dict"])
-        opt.load_state_dict(state["resume"]["optimizer"])
-        history = list(state["resume"]["history"])
-        best = dict(state["resume"]["best"])
-        start_epoch = int(state["resume"]["epoch"]) + 1
-        _restart_schedule(sched, start_epoch)
+    history, best, start_epoch = _restore(state, lstm, opt, sched)
     train_dict = train_config_to_dict(config)
     n = data.paths.shape[0]
     for epoch in range(start_epoch, config.epochs):
