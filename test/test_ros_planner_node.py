@@ -109,8 +109,9 @@ def nodes(driver: Node, rosout: RosoutWatcher, map_pub, model_dir: Path,
             driver.destroy_client(client)
         yield main, second
     finally:
-        for proc in (main, second):
-            status = proc.close()
+        # Close every node before asserting, so that one failure never leaks the other.
+        statuses = [(proc, proc.close()) for proc in (main, second)]
+        for proc, status in statuses:
             assert status == 0, f"node did not exit cleanly ({status}):\n{proc.output()}"
 
 
