@@ -218,9 +218,13 @@ def test_success_summary_reports_min_median_mean():
         success_summary([])
 
 
-def _metrics(path: Path, own: float, base: float) -> None:
-    path.write_text(json.dumps({"unseen": {"mean_success_rate": own},
-                                "baseline": {"unseen": {"mean_success_rate": base}}}))
+def _metrics(path: Path, own: float, base: float, own_paper: float = 0.96,
+             base_paper: float = 0.965) -> None:
+    path.write_text(json.dumps({
+        "unseen": {"mean_success_rate": own},
+        "table3_paper_maps": {"mean_success_rate": own_paper},
+        "baseline": {"unseen": {"mean_success_rate": base},
+                     "table3_paper_maps": {"mean_success_rate": base_paper}}}))
 
 
 def test_default_model_is_general_only_when_it_beats_paper(tmp_path):
@@ -237,6 +241,9 @@ def test_default_model_is_general_only_when_it_beats_paper(tmp_path):
     _metrics(general / "metrics.json", 0.5, 0.6)
     choice = choose_model(root)
     assert choice.name == "paper" and "<=" in choice.reason
+    _metrics(general / "metrics.json", 0.16, 0.13, own_paper=0.18, base_paper=0.97)
+    choice = choose_model(root)  # better on unseen maps, far worse on the paper's own maps
+    assert choice.name == "paper" and "paper maps" in choice.reason
     _metrics(general / "metrics.json", 0.97, 0.2)
     assert choose_model(root).path == general
     assert default_model_dir([tmp_path / "nowhere", root]) == general

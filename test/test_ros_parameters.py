@@ -87,5 +87,7 @@ def test_default_model_is_general_only_once_it_beats_paper(tmp_path, monkeypatch
     assert default_model_path() == str(share / "models" / "paper")  # no metrics: not proven
     (general / "metrics.json").write_text(json.dumps(
         {"unseen": {"mean_success_rate": 0.9},
-         "baseline": {"unseen": {"mean_success_rate": 0.2}}}))
+         "table3_paper_maps": {"mean_success_rate": 0.96},
+         "baseline": {"unseen": {"mean_success_rate": 0.2},
+                      "table3_paper_maps": {"mean_success_rate": 0.96}}}))
     assert default_model_path() == str(general)

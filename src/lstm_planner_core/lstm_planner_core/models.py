@@ -10,8 +10,11 @@ Cs -> Cg evaluation, its own per-map mean success and the paper model's::
     {"unseen": {"mean_success_rate": 0.97, ...},
      "baseline": {"model": "models/paper", "unseen": {"mean_success_rate": 0.2, ...}}}
 
-and its mean must be higher. A missing, unreadable or incomplete ``metrics.json`` keeps the
-paper model (so a half-finished training run never becomes the default by accident).
+and its mean must be higher; and on the paper protocol's own 10 maps (``table3_paper_maps``,
+and the baseline's) it must stay within ``PAPER_MAPS_TOLERANCE`` (1 point, issue 6), so a
+model that generalises a little but plans the paper maps badly never takes over. A missing,
+unreadable or incomplete ``metrics.json`` keeps the paper model (so a half-finished training
+run never becomes the default by accident).
 """
 
 from __future__ import annotations
@@ -31,6 +34,10 @@ METRICS_FILE = "metrics.json"
 """Machine-readable figures of a shipped model (written by scripts/train_general.sh)."""
 PROMOTION_METRIC = ("unseen", "mean_success_rate")
 """The figure compared: mean per-map network-only success on unseen maps, Cs -> Cg."""
+PAPER_MAPS_METRIC = ("table3_paper_maps", "mean_success_rate")
+"""The guard: mean per-map success on the paper protocol's 10 maps (Table 3)."""
+PAPER_MAPS_TOLERANCE = 0.01
+"""How far below the paper model on its own maps a general model may be (1 point)."""
 
 
 @dataclass(frozen=True)
@@ -72,9 +79,19 @@ def general_beats_paper(general_dir: Path) -> tuple[bool, str]:
     if own is None or base is None:
         return False, (f"{general_dir / METRICS_FILE} lacks {'.'.join(PROMOTION_METRIC)} or "
                        f"baseline.{'.'.join(PROMOTION_METRIC)}")
-    if own > base:
-        return True, f"general {100 * own:.2f}% > paper {100 * base:.2f}% on unseen maps"
-    return False, f"general {100 * own:.2f}% <= paper {100 * base:.2f}% on unseen maps"
+    if own <= base:
+        return False, f"general {100 * own:.2f}% <= paper {100 * base:.2f}% on unseen maps"
+    own_paper = _metric(data, PAPER_MAPS_METRIC)
+    base_paper = _metric(data, ("baseline",) + PAPER_MAPS_METRIC)
+    if own_paper is None or base_paper is None:
+        return False, (f"{general_dir / METRICS_FILE} lacks {'.'.join(PAPER_MAPS_METRIC)} or "
+                       f"baseline.{'.'.join(PAPER_MAPS_METRIC)}")
+    if own_paper < base_paper - PAPER_MAPS_TOLERANCE:
+        return False, (f"general {100 * own_paper:.2f}% is more than "
+                       f"{100 * PAPER_MAPS_TOLERANCE:.0f} point below paper "
+                       f"{100 * base_paper:.2f}% on the paper maps")
+    return True, (f"general {100 * own:.2f}% > paper {100 * base:.2f}% on unseen maps, "
+                  f"{100 * own_paper:.2f}% vs {100 * base_paper:.2f}% on the paper maps")
 
 
 def choose_model(models_root: Path) -> ModelChoice:
@@ -107,4 +124,5 @@ def default_model_dir(roots: list[Path] | None = None) -> Path:
 
 
 __all__ = ["ModelChoice", "SHIPPED_MODEL_NAMES", "METRICS_FILE", "PROMOTION_METRIC",
-           "general_beats_paper", "choose_model", "default_model_dir"]
+           "PAPER_MAPS_METRIC", "PAPER_MAPS_TOLERANCE", "general_beats_paper", "choose_model",
+           "default_model_dir"]
