@@ -26,7 +26,7 @@ def test_core_imports_nothing_of_ros():
     assert {k: v for k, v in offenders.items() if v} == {}
 
 
-def test_only_ros_package_modules_build_messages_from_core_types():
+def test_dependencies_point_from_ros_to_core_only():
     # The ROS package depends on the core and the msgs, never the reverse.
     msgs_dir = ROOT / "src" / "lstm_planner_msgs"
     assert not list(msgs_dir.rglob("*.py"))
