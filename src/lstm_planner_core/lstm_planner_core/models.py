@@ -65,27 +65,34 @@ def _metric(data: object, keys: tuple[str, ...]) -> float | None:
     return float(data)
 
 
+def _own_and_baseline(data: object, metric: tuple[str, ...]) -> tuple[float, float] | None:
+    """``metric`` of the general model and of its baseline in one metrics.json, or None."""
+    own = _metric(data, metric)
+    base = _metric(data, ("baseline",) + metric)
+    return None if own is None or base is None else (own, base)
+
+
 def general_beats_paper(general_dir: Path) -> tuple[bool, str]:
     """Whether ``general_dir``'s model.pt exists and its metrics.json shows it beating the
-    paper model on unseen maps (see the module docstring), and the reason."""
+    paper model on unseen maps while staying within ``PAPER_MAPS_TOLERANCE`` of it on the
+    paper maps (see the module docstring), and the reason."""
     if not (general_dir / MODEL_FILE).is_file():
         return False, f"no {MODEL_FILE} in {general_dir}"
     try:
         data = json.loads((general_dir / METRICS_FILE).read_text(encoding="utf-8"))
     except (OSError, ValueError) as exc:
         return False, f"no readable {METRICS_FILE} in {general_dir} ({exc})"
-    own = _metric(data, PROMOTION_METRIC)
-    base = _metric(data, ("baseline",) + PROMOTION_METRIC)
-    if own is None or base is None:
-        return False, (f"{general_dir / METRICS_FILE} lacks {'.'.join(PROMOTION_METRIC)} or "
-                       f"baseline.{'.'.join(PROMOTION_METRIC)}")
+    figures = {}
+    for metric in (PROMOTION_METRIC, PAPER_MAPS_METRIC):
+        pair = _own_and_baseline(data, metric)
+        if pair is None:
+            name = ".".join(metric)
+            return False, f"{general_dir / METRICS_FILE} lacks {name} or baseline.{name}"
+        figures[metric] = pair
+    own, base = figures[PROMOTION_METRIC]
     if own <= base:
         return False, f"general {100 * own:.2f}% <= paper {100 * base:.2f}% on unseen maps"
-    own_paper = _metric(data, PAPER_MAPS_METRIC)
-    base_paper = _metric(data, ("baseline",) + PAPER_MAPS_METRIC)
-    if own_paper is None or base_paper is None:
-        return False, (f"{general_dir / METRICS_FILE} lacks {'.'.join(PAPER_MAPS_METRIC)} or "
-                       f"baseline.{'.'.join(PAPER_MAPS_METRIC)}")
+    own_paper, base_paper = figures[PAPER_MAPS_METRIC]
     if own_paper < base_paper - PAPER_MAPS_TOLERANCE:
         return False, (f"general {100 * own_paper:.2f}% is more than "
                        f"{100 * PAPER_MAPS_TOLERANCE:.0f} point below paper "
