@@ -15,7 +15,7 @@ import pytest
 from lstm_planner_core.collision import path_is_free_m
 from lstm_planner_core.dataset import (MANIFEST_NAME, DatasetConfig, DatasetError,
                                        build_dataset, load_dataset, manifest_hash, mode_filter,
-                                       resample_path, shard_name)
+                                       resample_keep_vertices, resample_path, shard_name)
 from lstm_planner_core.expert import ExpertConfig, Teacher
 from lstm_planner_core.occupancy_map import OccupancyMap
 
@@ -54,6 +54,41 @@ def test_resample_path_is_even_by_arc_length_with_exact_endpoints():
     assert resample_path(np.array([[0.3, 0.4], [0.3, 0.4]]), 3).tolist() == [[0.3, 0.4]] * 3
     with pytest.raises(ValueError):
         resample_path(path, 1)
+
+
+def test_resample_keep_vertices_keeps_corners_and_splits_the_longest_segments():
+    path = np.array([[0.0, 0.0], [3.0, 0.0], [3.0, 1.0]])     # segments of length 3 and 1
+    out = resample_keep_vertices(path, 6)
+    # 3 extra points all go to the long segment (3/1 > 1, 3/2 > 1, 3/3 = 1 ties to earlier).
+    assert np.allclose(out, [[0, 0], [0.75, 0], [1.5, 0], [2.25, 0], [3, 0], [3, 1]])
+    assert np.array_equal(out[[0, 4, 5]], path)        # the vertices themselves, exactly
+    assert np.array_equal(resample_keep_vertices(path, 3), path)
+    # More vertices than nodes: arc length, as resample_path.
+    assert np.array_equal(resample_keep_vertices(path, 2), resample_path(path, 2))
+    assert resample_keep_vertices(np.array([[0.3, 0.4]]), 3).tolist() == [[0.3, 0.4]] * 3
+    with pytest.raises(ValueError):
+        resample_keep_vertices(path, 1)
+
+
+def test_vertex_filter_keeps_paths_through_a_one_cell_gap_that_arc_length_loses(tmp_path):
+    # A wall with a one-cell gap: every route bends through it at tight corners.
+    grid = np.zeros((40, 40), dtype=np.int8)
+    grid[:, 19:21] = 100
+    grid[25, 19:21] = 0
+    occ = OccupancyMap(grid, 0.05, (0.0, 0.0))
+    kept = {}
+    for node_filter in ("resample", "vertices"):
+        cfg = DatasetConfig(pairs_per_map=20, pair_sampling="anywhere", node_filter=node_filter,
+                            resample_nodes=10, workers=1, min_pair_distance_m=0.5,
+                            expert=ExpertConfig(teacher=Teacher.SHORTEST_CLEARANCE,
+                                                clearance_m=0.1))
+        summary = build_dataset(tmp_path / node_filter, cfg, maps=[occ],
+                                show_progress_bar=False)
+        (sample,) = load_dataset(tmp_path / node_filter)
+        assert all(path_is_free_m(occ, p.astype(np.float64)) for p in sample.paths)
+        kept[node_filter] = summary.paths_kept
+    assert kept["vertices"] == 20       # every pair is solvable through the gap
+    assert kept["resample"] < kept["vertices"]
 
 
 @pytest.mark.parametrize("kwargs", [dict(pairs_per_map=0), dict(pair_sampling="x"),

@@ -108,9 +108,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                             "[0.5,1]x[-1,-0.5]; anywhere = any free points (default paper)")
     build.add_argument("--filter", choices=NODE_FILTERS, default="mode",
                        help="mode = keep paths with the most common node count (the paper); "
-                            "resample = resample every path to --nodes nodes (default mode)")
+                            "resample = resample every path by arc length to --nodes nodes; "
+                            "vertices = keep every expert vertex, add nodes on the longest "
+                            "segments up to --nodes (default mode)")
     build.add_argument("--nodes", type=_positive_int, default=32, metavar="K",
-                       help="node count of --filter resample (default 32)")
+                       help="node count of --filter resample and vertices (default 32)")
     build.add_argument("--seed", type=int, default=0, metavar="S",
                        help="seeds random maps and all sampling (default 0)")
     build.add_argument("--workers", type=_non_negative_int, default=0, metavar="W",

@@ -5,8 +5,11 @@ Building (the paper's training-data phase): for every map, ``pairs_per_map`` sta
 (:mod:`lstm_planner_core.expert`), then a node-count filter so that all kept paths of a shard
 have the same node count T: ``mode`` keeps the paths whose node count equals the most common
 one (the paper's filter; a tie goes to the smaller count), ``resample`` resamples every path by
-arc length to ``resample_nodes`` nodes. Every stored path is re-checked after rounding to
-float32 with the exact segment check, and dropped if it collides.
+arc length to ``resample_nodes`` nodes, and ``vertices`` keeps every vertex of the expert's path
+and spreads the remaining nodes over its longest segments (the same polyline, so it stays
+collision-free however tight its corners are; arc-length resampling cuts corners, and on maps
+with narrow passages most of its paths then collide and are dropped). Every stored path is
+re-checked after rounding to float32 with the exact segment check, and dropped if it collides.
 
 Maps are processed in parallel (a process pool with the spawn start method; ``workers=1`` runs
 in the calling process). Each map's shard is written atomically (temporary file + os.replace),
@@ -69,7 +72,7 @@ from lstm_planner_core.occupancy_map import BlockingConfig, OccupancyMap
 FORMAT_VERSION = 1
 MANIFEST_NAME = "manifest.json"
 PAIR_SAMPLINGS = ("paper", "anywhere")
-NODE_FILTERS = ("mode", "resample")
+NODE_FILTERS = ("mode", "resample", "vertices")
 # Progress messages from workers are sent every this many pairs.
 _PROGRESS_EVERY = 25
 # Draws of candidate points per needed free point before a map is declared unusable.
@@ -88,8 +91,9 @@ class DatasetConfig:
         pairs_per_map: start/goal pairs planned per map (> 0).
         expert: the expert planner's settings (teacher, time cap, clearance...).
         pair_sampling: ``paper`` (start in Cs, goal in Cg) or ``anywhere`` (free points).
-        node_filter: ``mode`` (keep the modal node count) or ``resample`` (arc length).
-        resample_nodes: node count T of ``resample`` (>= 2).
+        node_filter: ``mode`` (keep the modal node count), ``resample`` (arc length) or
+            ``vertices`` (every expert vertex kept, extra nodes on the longest segments).
+        resample_nodes: node count T of ``resample`` and ``vertices`` (>= 2).
         seed: seeds the random maps (map i has seed ``seed + i``) and all pair sampling.
         workers: worker processes; 0 = ``os.cpu_count()``, 1 = in the calling process.
         environment: the random map generator's settings.
@@ -234,6 +238,36 @@ def resample_path(path_m: np.ndarray, nodes: int) -> np.ndarray:
                    axis=1)
     out[0], out[-1] = path[0], path[-1]
     return out
+
+
+def resample_keep_vertices(path_m: np.ndarray, nodes: int) -> np.ndarray:
+    """float64 ``[nodes, 2]``: the same polyline as ``path_m`` ``[V, 2]`` with ``nodes`` points.
+
+    With ``V <= nodes`` every vertex is kept and the ``nodes - V`` extra points split the
+    segments: each extra point goes to the segment whose pieces are currently longest (ties to
+    the earlier segment), and a segment cut into ``k`` pieces gets ``k - 1`` evenly spaced
+    interior points. The result traces exactly the input polyline. With ``V > nodes`` the path
+    cannot keep its corners and is resampled by arc length (:func:`resample_path`).
+    """
+    path = np.asarray(path_m, dtype=np.float64).reshape(-1, 2)
+    if path.shape[0] == 0:
+        raise ValueError("cannot resample an empty path")
+    if nodes < 2:
+        raise ValueError(f"nodes must be >= 2, got {nodes}")
+    if path.shape[0] == 1:
+        return np.repeat(path, nodes, axis=0)
+    if path.shape[0] > nodes:
+        return resample_path(path, nodes)
+    seg = np.linalg.norm(np.diff(path, axis=0), axis=1)
+    pieces = np.ones(len(seg), dtype=np.int64)
+    for _ in range(nodes - path.shape[0]):
+        pieces[int(np.argmax(seg / pieces))] += 1
+    out = [path[:1]]
+    for i, k in enumerate(pieces):
+        t = np.arange(1, k + 1, dtype=np.float64)[:, None] / k
+        out.append(path[i] + t * (path[i + 1] - path[i]))
+        out[-1][-1] = path[i + 1]          # the vertex itself, exactly
+    return np.concatenate(out, axis=0)
 
 
 def sample_pairs(occupancy: OccupancyMap, blocked: np.ndarray, count: int, sampling: str,
@@ -436,7 +470,8 @@ def _filter_paths(solved: list[np.ndarray], node_counts: np.ndarray,
         kept = [p for p, k in zip(solved, keep) if k]
         nodes = int(node_counts[keep][0]) if kept else 0
     else:
-        kept = [resample_path(p, cfg.resample_nodes) for p in solved]
+        resample = resample_path if cfg.node_filter == "resample" else resample_keep_vertices
+        kept = [resample(p, cfg.resample_nodes) for p in solved]
         nodes = cfg.resample_nodes
     if not kept:
         return np.zeros((0, nodes, 2), dtype=np.float32)
