@@ -5,7 +5,7 @@ name: improved
 description: >
   Deviations from the paper: CAE linear last layer; LSTM biases, residual output (next node =
   previous node + output), 2 extra training steps past the goal with the goal as target
-  (recall homes in and stops), scheduled teacher forcing 0.5 -> 0 over the first 40 epochs
+  (recall homes in and stops), scheduled teacher forcing 0.5 -> 0 over the first 12 epochs
   then pure closed loop, feedback noise, mirror augmentation across y = -x, collision-aware
   hinge loss, cosine learning-rate schedule, gradient clipping.
 cae:
@@ -47,7 +47,7 @@ lstm:
   mirror_augment: true            # deviation: y = -x mirror keeps Cs and Cg in place
   collision_weight: 1.0           # deviation: collision-aware hinge term
   collision_margin: 0.02
-  collision_samples: 4
+  collision_samples: 8             # per segment; 12-node paths have long segments
   extra_goal_steps: 2             # deviation
   val_fraction: 0.05
   recall:

@@ -202,11 +202,14 @@ class MapContext:
         return hit
 
     def shortcut(self, path_m: np.ndarray) -> np.ndarray:
-        """Greedy vertex pruning (string pulling) of a free path ``[T, 2]``.
+        """Greedy forward vertex pruning (string pulling) of a free path ``[T, 2]``.
 
-        From each kept node, jump to the farthest later node whose straight segment is free,
-        scanning farthest first. A shortcut is taken only when the conservative checker (or,
-        on large maps, the exact check) clears it, so a free path stays free. Deterministic.
+        From each kept node, go on to the next node while the straight segment to it is still
+        free; keep the last one that was. About ``T`` segment checks, mostly of free segments
+        (cheap for the conservative checker), where a farthest-first scan checks up to
+        ``T^2 / 2``, mostly blocked ones. A shortcut is taken only when the conservative
+        checker (or, on large maps, the exact check) clears it, so a free path stays free.
+        Deterministic.
         """
         n = path_m.shape[0]
         if n <= 2:
@@ -214,19 +217,18 @@ class MapContext:
         cells = self.occupancy.world_to_cell(path_m)
         fast = self._fast_checker()
         xy = cells.tolist()
+
+        def blocked(i: int, j: int) -> bool:
+            if fast is not None:
+                return fast.segment_blocked(*xy[i], *xy[j])
+            return bool(segments_blocked(self.blocked, cells[i:i + 1], cells[j:j + 1])[0])
+
         keep = [0]
         i = 0
         while i < n - 1:
-            j = n - 1
-            while j > i + 1:
-                if fast is not None:
-                    blocked = fast.segment_blocked(*xy[i], *xy[j])
-                else:
-                    blocked = bool(segments_blocked(self.blocked, cells[i:i + 1],
-                                                    cells[j:j + 1])[0])
-                if not blocked:
-                    break
-                j -= 1
+            j = i + 1
+            while j + 1 < n and not blocked(i, j + 1):
+                j += 1
             keep.append(j)
             i = j
         return path_m[keep]

@@ -135,14 +135,24 @@ class BatchRecallResult:
 
 
 def _act(name: str):
-    """numpy version of a branch activation name."""
+    """numpy version of a branch activation name: ``f(x, out=None)``."""
     if name == "tanh":
         return np.tanh
     if name == "relu":
-        return lambda x: np.maximum(x, 0.0)
+        return lambda x, out=None: np.maximum(x, 0.0, out=out)
     if name == "sigmoid":
-        return lambda x: 0.5 * np.tanh(0.5 * x) + 0.5
-    return lambda x: x
+        def sigmoid(x, out=None):
+            y = np.tanh(0.5 * x, out=out)
+            y *= 0.5
+            y += 0.5
+            return y
+        return sigmoid
+    def identity(x, out=None):
+        if out is None:
+            return x
+        out[...] = x
+        return out
+    return identity
 
 
 class _Engine:
@@ -168,6 +178,14 @@ class _Engine:
         self.path_prev_t = np.ascontiguousarray(w_path[:, :2].T)   # [2, Hp]
         self.path_goal_t = np.ascontiguousarray(w_path[:, 2:].T)   # [2, Hp]
         self.path_b = sd.get("path_branch.bias")
+        # The sigmoid gates (i, f, o) are evaluated as 0.5 * tanh(0.5 * z) + 0.5: their weight
+        # rows are pre-scaled by 0.5 (a power of two, so exactly), and one tanh per step covers
+        # all four gates. The gate order of torch (i, f, g, o) is permuted to (i, f, o, g) so
+        # that the three sigmoid gates are one contiguous block.
+        h = self.hidden
+        order = np.concatenate([np.arange(0, 2 * h), np.arange(3 * h, 4 * h),
+                                np.arange(2 * h, 3 * h)])
+        scale = np.concatenate([np.full(3 * h, 0.5), np.ones(h)]).astype(dtype)
         self.fused_t: list[np.ndarray] = []     # per layer [in + H, 4H]: [W_ih | W_hh]^T
         self.bias: list[np.ndarray] = []
         for layer in range(cfg.num_layers):
@@ -176,10 +194,12 @@ class _Engine:
             for name in (f"cells.{layer}.bias_ih", f"cells.{layer}.bias_hh"):
                 if sd.get(name) is not None:
                     b = b + sd[name]
+            w_ih, w_hh, b = w_ih[order], w_hh[order], b[order] * scale
             if layer == 0:
-                self.code_gate_w = w_ih[:, :self.code_hidden]     # [4H, Hc]
+                self.code_gate_w = w_ih[:, :self.code_hidden] * scale[:, None]    # [4H, Hc]
                 w_ih = w_ih[:, self.code_hidden:]
-            self.fused_t.append(np.ascontiguousarray(np.concatenate([w_ih, w_hh], axis=1).T))
+            fused = np.concatenate([w_ih, w_hh], axis=1) * scale[:, None]
+            self.fused_t.append(np.ascontiguousarray(fused.T))
             self.bias.append(b)
         self.head_t = np.ascontiguousarray(sd["head.weight"].T)     # [H, 2]
         self.head_b = sd.get("head.bias")
@@ -223,32 +243,42 @@ class _Engine:
         at_goal = (d0 * d0).sum(axis=1) <= thr2
         if at_goal.any():
             reached[at_goal], steps[at_goal], active[at_goal] = True, 0, False
-        for k in range(config.max_steps):
-            if not active.any():
-                break
-            bufs[0][:, :hp] = self.act(prev @ self.path_prev_t + goal_part)
-            x = None
+        sig_out = [np.empty((b, 3 * h), dtype=dt) for _ in range(layers)]
+        tanh_c = np.empty((b, h), dtype=dt)
+        path_in = bufs[0][:, :hp]
+        for k in range(config.max_steps if active.any() else 0):
+            z = prev @ self.path_prev_t
+            z += goal_part
+            self.act(z, out=path_in)
             for layer in range(layers):
-                buf = bufs[layer]
-                if layer > 0:
-                    buf[:, :h] = x
-                gates = buf @ self.fused_t[layer]
+                gates = bufs[layer] @ self.fused_t[layer]
                 gates += gate_const if layer == 0 else self.bias[layer]
-                sig = 0.5 * np.tanh(0.5 * gates) + 0.5
-                c = sig[:, h:2 * h] * cells[layer] + sig[:, :h] * np.tanh(gates[:, 2 * h:3 * h])
-                cells[layer] = c
-                x = sig[:, 3 * h:] * np.tanh(c)
-                buf[:, -h:] = x
+                np.tanh(gates, out=gates)
+                sig = np.multiply(gates[:, :3 * h], 0.5, out=sig_out[layer])
+                sig += 0.5
+                c = cells[layer]
+                c *= sig[:, h:2 * h]
+                c += sig[:, :h] * gates[:, 3 * h:]
+                np.tanh(c, out=tanh_c)
+                # The hidden state goes straight into this layer's recurrent slot and the next
+                # layer's input slot.
+                x = np.multiply(sig[:, 2 * h:], tanh_c, out=bufs[layer][:, -h:])
+                if layer + 1 < layers:
+                    bufs[layer + 1][:, :h] = x
             out = x @ self.head_t
             if self.head_b is not None:
-                out = out + self.head_b
+                out += self.head_b
             if self.residual:
-                out = out + prev
+                out += prev
             nodes[:, k] = out
             diff = out - goals
-            close = active & ((diff * diff).sum(axis=1) <= thr2)
-            steps[close], reached[close] = k + 1, True
-            active &= ~close
+            close = (diff * diff).sum(axis=1) <= thr2
+            close &= active
+            if close.any():
+                steps[close], reached[close] = k + 1, True
+                active &= ~close
+                if not active.any():
+                    break
             prev = out
         return nodes, steps, reached
 
