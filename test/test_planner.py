@@ -7,6 +7,7 @@ end to end; repair and fallback use real OMPL through the expert module.
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -163,12 +164,16 @@ def test_free_network_path_is_kept() -> None:
     result = LearnedPlanner(StraightLine(), FAST).plan(occ, start, goal)
     assert_valid(result, occ, start, goal)
     assert result.source == PathSource.NETWORK
-    assert result.path_m.shape == (2, 2)  # the midpoint was shortcut away
+    assert result.path_m.shape == (3, 2)  # the network's own path, midpoint included
+    pruned = LearnedPlanner(StraightLine(), replace(FAST, shortcut_network=True)).plan(
+        occ, start, goal)
+    assert pruned.source == PathSource.NETWORK
+    assert pruned.path_m.shape == (2, 2)  # the midpoint was shortcut away
 
 
 def test_repair_off_returns_the_network_path() -> None:
     occ = wall_map()
-    planner = LearnedPlanner(StraightLine(), PlannerConfig(repair=False, shortcut=False))
+    planner = LearnedPlanner(StraightLine(), PlannerConfig(repair=False))
     result = planner.plan(occ, START, GOAL)
     assert result.status == PlanStatus.NO_VALID_PATH and result.source is None
     assert np.array_equal(result.path_m, np.stack([START, 0.5 * (START + GOAL), GOAL]))

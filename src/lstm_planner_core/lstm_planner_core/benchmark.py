@@ -30,7 +30,7 @@ import socket
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Callable
+from typing import Any, Callable
 
 import numpy as np
 
@@ -214,25 +214,25 @@ def run_benchmark(planner: LearnedPlanner, maps: list[tuple[str, OccupancyMap]],
             planner.plan_batch(occ, starts, goals, allow_repair=repair)
             batch_time[method] += time.perf_counter() - t0
         batch_count += len(starts)
-        for qi, (s, g) in enumerate(zip(starts, goals)):
-            for method, repair in ((NETWORK_ONLY, False), (GUARANTEE, True)):
+        # One method at a time over all queries of the map (as OMPL's benchmark does), so that
+        # no method pays for the cache another one just evicted.
+        solvers: list[tuple[str, Callable[[np.ndarray, np.ndarray, int], Any]]] = [
+            (NETWORK_ONLY, lambda s, g, _qi: planner.plan(occ, s, g, allow_repair=False)),
+            (GUARANTEE, lambda s, g, _qi: planner.plan(occ, s, g, allow_repair=True))]
+        for method, expert in experts.items():
+            solvers.append((method, lambda s, g, qi, e=expert, m=mi: e.plan(
+                s, g, seed=config.seed * 1_000_003 + m * 10_007 + qi)))
+        for method, solve in solvers:
+            for qi, (s, g) in enumerate(zip(starts, goals)):
                 t0 = time.perf_counter()
-                result = planner.plan(occ, s, g, allow_repair=repair)
+                result = solve(s, g, qi)
                 elapsed = time.perf_counter() - t0
                 solved = result.ok and path_is_free_m(occ, result.path_m, blocking)
+                source = getattr(result, "source", None)
                 runs[method].append(Run(mi, qi, solved, elapsed,
                                         _length(result.path_m) if solved else math.nan,
                                         ref_len[qi], result.status.name,
-                                        result.source.value if result.source else None))
-            for method, expert in experts.items():
-                seed = config.seed * 1_000_003 + mi * 10_007 + qi
-                t0 = time.perf_counter()
-                result = expert.plan(s, g, seed=seed)
-                elapsed = time.perf_counter() - t0
-                solved = result.ok and path_is_free_m(occ, result.path_m, blocking)
-                runs[method].append(Run(mi, qi, solved, elapsed,
-                                        _length(result.path_m) if solved else math.nan,
-                                        ref_len[qi], result.status.name))
+                                        source.value if source is not None else None))
         if mi == 0:
             say(f"  spread: {config.repeats} repeats of query 0")
             s, g = starts[0], goals[0]

@@ -12,10 +12,12 @@
    given, with the exact closed-square rule of :mod:`lstm_planner_core.collision`, in two
    tiers with that rule's verdict: the expert's conservative cell walk clears most segments in
    microseconds, and the exact check decides every segment it flags.
-   Free: source NETWORK (vertices pruned by checked shortcuts when ``shortcut`` is on).
+   Free: source NETWORK, as the network made it (it keeps the clearance the network learned
+   from its teacher); pruned by checked shortcuts only when ``shortcut_network`` is on.
 4. Otherwise, with repair on, every colliding stretch is replaced by an RRT-Connect path
    (:mod:`lstm_planner_core.expert`) between the nearest valid nodes around it, within
-   ``repair_time_budget_s`` for all stretches together, and the result is shortcut: source
+   ``repair_time_budget_s`` for all stretches together, and the result is shortcut (when
+   ``shortcut`` is on, the default): source
    REPAIR. If a stretch cannot be repaired, a full RRT-Connect plan from start to goal within
    ``fallback_time_budget_s`` is the fallback: source FALLBACK. Only then NO_VALID_PATH (or
    TIMEOUT when the fallback ran out of time).
@@ -89,7 +91,11 @@ class PlannerConfig:
         repair: repair colliding stretches and fall back to a full plan (the guarantee).
         repair_time_budget_s: wall time for repairing all colliding stretches of one query.
         fallback_time_budget_s: wall time for the full fallback plan of one query.
-        shortcut: prune path vertices wherever a straight segment is free (exact check).
+        shortcut: prune the vertices of repaired and fallback paths wherever a straight
+            segment is free (checked); OMPL's paths zigzag without it.
+        shortcut_network: prune the network's own free paths the same way: about 1.5% shorter
+            on the paper maps, but they then graze obstacles instead of keeping the learned
+            clearance, and it is a third of a query's time.
         device: torch device of the network (``cpu``, ``cuda``, ``cuda:N``, or ``auto``:
             CUDA when available, else CPU).
         map_cache_size: how many maps keep their per-map work cached.
@@ -102,6 +108,7 @@ class PlannerConfig:
     repair_time_budget_s: float = 0.5
     fallback_time_budget_s: float = 2.0
     shortcut: bool = True
+    shortcut_network: bool = False
     device: str = "cpu"
     map_cache_size: int = 4
 
@@ -559,7 +566,7 @@ class LearnedPlanner:
         path = _pin_endpoints(proposal, start_m, goal_m)
         bad = context.segments_blocked(path)
         if not bad.any():
-            if not self.config.shortcut:
+            if not self.config.shortcut_network:
                 # This very array was just checked: that check is the last one.
                 return PlanResult(PlanStatus.SUCCESS, path_m=path, source=PathSource.NETWORK)
             return self._checked(context, context.shortcut(path), PathSource.NETWORK)

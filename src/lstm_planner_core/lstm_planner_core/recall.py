@@ -243,43 +243,63 @@ class _Engine:
         at_goal = (d0 * d0).sum(axis=1) <= thr2
         if at_goal.any():
             reached[at_goal], steps[at_goal], active[at_goal] = True, 0, False
-        sig_out = [np.empty((b, 3 * h), dtype=dt) for _ in range(layers)]
+        # Every buffer and every view of one is made once, before the loop: per step only
+        # in-place products and element-wise ops remain (numpy's per-call overhead, not the
+        # arithmetic, is most of a single query's time).
         tanh_c = np.empty((b, h), dtype=dt)
+        mix = np.empty((b, h), dtype=dt)
+        z = np.empty((b, hp), dtype=dt)
         path_in = bufs[0][:, :hp]
+        per_layer = []
+        for layer in range(layers):
+            gates = np.empty((b, 4 * h), dtype=dt)
+            sig = np.empty((b, 3 * h), dtype=dt)
+            slot = bufs[layer][:, -h:]
+            per_layer.append((bufs[layer], self.fused_t[layer], gates,
+                              gate_const if layer == 0 else self.bias[layer],
+                              gates[:, :3 * h], gates[:, 3 * h:], sig, sig[:, :h],
+                              sig[:, h:2 * h], sig[:, 2 * h:], cells[layer], slot,
+                              bufs[layer + 1][:, :h] if layer + 1 < layers else None))
+        prev = np.array(prev, dtype=dt)
+        out = np.empty((b, 2), dtype=dt)
+        diff = np.empty((b, 2), dtype=dt)
+        act, head_t, head_b, residual = self.act, self.head_t, self.head_b, self.residual
         for k in range(config.max_steps if active.any() else 0):
-            z = prev @ self.path_prev_t
+            np.matmul(prev, self.path_prev_t, out=z)
             z += goal_part
-            self.act(z, out=path_in)
-            for layer in range(layers):
-                gates = bufs[layer] @ self.fused_t[layer]
-                gates += gate_const if layer == 0 else self.bias[layer]
+            act(z, out=path_in)
+            for (buf, weight, gates, const, g_sig, g_cand, sig, s_in, s_forget, s_out, c, slot,
+                 next_in) in per_layer:
+                np.matmul(buf, weight, out=gates)
+                gates += const
                 np.tanh(gates, out=gates)
-                sig = np.multiply(gates[:, :3 * h], 0.5, out=sig_out[layer])
+                np.multiply(g_sig, 0.5, out=sig)
                 sig += 0.5
-                c = cells[layer]
-                c *= sig[:, h:2 * h]
-                c += sig[:, :h] * gates[:, 3 * h:]
+                c *= s_forget
+                np.multiply(s_in, g_cand, out=mix)
+                c += mix
                 np.tanh(c, out=tanh_c)
                 # The hidden state goes straight into this layer's recurrent slot and the next
                 # layer's input slot.
-                x = np.multiply(sig[:, 2 * h:], tanh_c, out=bufs[layer][:, -h:])
-                if layer + 1 < layers:
-                    bufs[layer + 1][:, :h] = x
-            out = x @ self.head_t
-            if self.head_b is not None:
-                out += self.head_b
-            if self.residual:
+                np.multiply(s_out, tanh_c, out=slot)
+                if next_in is not None:
+                    next_in[...] = slot
+            np.matmul(slot, head_t, out=out)
+            if head_b is not None:
+                out += head_b
+            if residual:
                 out += prev
             nodes[:, k] = out
-            diff = out - goals
-            close = (diff * diff).sum(axis=1) <= thr2
+            np.subtract(out, goals, out=diff)
+            diff *= diff
+            close = diff.sum(axis=1) <= thr2
             close &= active
             if close.any():
                 steps[close], reached[close] = k + 1, True
                 active &= ~close
                 if not active.any():
                     break
-            prev = out
+            prev, out = out, prev
         return nodes, steps, reached
 
 

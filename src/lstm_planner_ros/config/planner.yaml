@@ -28,6 +28,9 @@ planner_node:
     repair_enabled: true
     # Wall-time budget for the repair of one query (s, > 0).
     repair_time_budget: 0.5
+    # Also prune the network's own collision-free paths with checked shortcuts (shorter, but
+    # they graze obstacles instead of keeping the learned clearance).
+    shortcut_network_paths: false
     # Start used for goal_pose goals until a pose arrives on initialpose ([x, y] in the map
     # frame; the paper's start region centre). With use_default_start false, goals before any
     # initialpose are refused.

@@ -94,6 +94,10 @@ PLANNER_PARAMETERS: tuple[ParameterSpec, ...] = (
     ParameterSpec("repair_time_budget", ParameterType.PARAMETER_DOUBLE,
                   "Wall-time budget of repair plus fallback per query (seconds).",
                   float_range=(0.0, 3600.0), constraints="> 0"),
+    ParameterSpec("shortcut_network_paths", ParameterType.PARAMETER_BOOL,
+                  "Also prune the network's own collision-free paths with checked shortcuts "
+                  "(shorter, but they graze obstacles instead of keeping the learned "
+                  "clearance); repaired and fallback paths are always pruned."),
     ParameterSpec("use_default_start", ParameterType.PARAMETER_BOOL,
                   "Use default_start as the start until a pose arrives on initialpose (so a "
                   "goal alone yields a plan); off rejects goals before any initialpose."),
@@ -157,6 +161,7 @@ def default_values() -> dict[str, Any]:
         "unknown_is_obstacle": bool(core.blocking.unknown_is_obstacle),
         "repair_enabled": bool(core.repair),
         "repair_time_budget": float(core.repair_time_budget_s),
+        "shortcut_network_paths": bool(core.shortcut_network),
         "use_default_start": True,
         "default_start": [-0.75, 0.75],
     }
@@ -206,7 +211,8 @@ def planner_settings_from_values(values: Mapping[str, Any],
         planner = replace(base if base is not None else PlannerConfig(),
                           goal_tolerance_m=goal_tolerance, max_recall_steps=steps,
                           blocking=blocking, repair=bool(values["repair_enabled"]),
-                          repair_time_budget_s=budget, device=device)
+                          repair_time_budget_s=budget, device=device,
+                          shortcut_network=bool(values["shortcut_network_paths"]))
     except (TypeError, ValueError) as exc:
         raise ValueError(str(exc)) from exc
     default_start = (start[0], start[1]) if bool(values["use_default_start"]) else None
