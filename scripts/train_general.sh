@@ -16,7 +16,8 @@
 # Interrupted? Run it again: finished steps are skipped ($WORK/.done/<step>), the dataset build
 # and both trainings continue where they stopped (dataset manifest, last.pt). To redo a step,
 # delete its marker. Settings (environment variables, defaults in brackets):
-#   MAPS [1000] PAIRS [300] NODES [32] MAP_SEED [100000] WORKERS [0 = all cores]
+#   MAPS [1000] PAIRS [300] NODES [32] FILTER [vertices] MAP_SEED [100000]
+#   WORKERS [0 = all cores]
 #   RECIPE [models/configs/general.yaml] THREADS [all cores] NICE [10]
 #   CAE_IMAGES, CAE_EPOCHS, LSTM_EPOCHS [the recipe's]   (smoke tests: make them tiny)
 #   EVAL_MAPS [20] EVAL_PAIRS [500] TABLE3_PAIRS [10000] PERTURB_MAPS [20] PERTURB_PAIRS [500]
@@ -28,6 +29,7 @@ root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$root"
 
 MAPS="${MAPS:-1000}" PAIRS="${PAIRS:-300}" NODES="${NODES:-32}" MAP_SEED="${MAP_SEED:-100000}"
+FILTER="${FILTER:-vertices}"
 WORKERS="${WORKERS:-0}" RECIPE="${RECIPE:-models/configs/general.yaml}"
 THREADS="${THREADS:-$(nproc)}" NICE="${NICE:-10}"
 CAE_IMAGES="${CAE_IMAGES:-}" CAE_EPOCHS="${CAE_EPOCHS:-}" LSTM_EPOCHS="${LSTM_EPOCHS:-}"
@@ -100,15 +102,15 @@ ship() {
     'PYTHONPATH="$0/src/lstm_planner_core${PYTHONPATH:+:$PYTHONPATH}" exec python "$@"' \
     "$root" scripts/general_model_card.py --work "$WORK" --model "$OUT_MODEL" \
     --baseline "$BASELINE" --data "$DATA/dataset" --recipe "$RECIPE" \
-    --command "MAPS=$MAPS PAIRS=$PAIRS NODES=$NODES MAP_SEED=$MAP_SEED scripts/train_general.sh"
+    --command "MAPS=$MAPS PAIRS=$PAIRS NODES=$NODES FILTER=$FILTER MAP_SEED=$MAP_SEED scripts/train_general.sh"
 }
 
-echo "== train_general $(date -u +%FT%TZ): MAPS=$MAPS PAIRS=$PAIRS NODES=$NODES" \
+echo "== train_general $(date -u +%FT%TZ): MAPS=$MAPS PAIRS=$PAIRS NODES=$NODES FILTER=$FILTER" \
   "RECIPE=$RECIPE WORK=$WORK DATA=$DATA OUT_MODEL=$OUT_MODEL" | tee -a "$log"
 step maps lp maps generate --out "$DATA/maps" --count "$MAPS" --seed "$MAP_SEED" \
   --preset varied --quiet
 step dataset lp dataset build --out "$DATA/dataset" --maps "$DATA/maps" --pairs "$PAIRS" \
-  --sampling anywhere --teacher shortest_clearance --filter resample --nodes "$NODES" \
+  --sampling anywhere --teacher shortest_clearance --filter "$FILTER" --nodes "$NODES" \
   --workers "$WORKERS" --no-progress
 step cae train_cae
 step lstm train_lstm

@@ -5,13 +5,16 @@
 # the model card. Each step is resumable: run it again after an interruption.
 #
 #   scripts/train_paper.sh            # everything (about 45 min on 2 CPU cores)
+#
+# Torch trains with one thread: on 2 shared cores, 2 threads ran up to 9x slower per epoch
+# whenever anything else ran.
 #   LSTM_EPOCHS=5 scripts/train_paper.sh   # a quick smoke run of the same pipeline
 set -euo pipefail
 cd "$(dirname "$0")/.."
 run() { echo "+ $*" >&2; scripts/with_env.sh env OPENBLAS_NUM_THREADS=1 "$@"; }
 
 MAPS=models/paper/maps
-DATA_SC=${DATA_SC:-data/paper_sc}
+DATA_SC=${DATA_SC:-data/paper_v12}
 DATA_RRT=${DATA_RRT:-data/paper_rrt}
 RUNS=${RUNS:-runs}
 LSTM_EPOCHS=${LSTM_EPOCHS:-}
@@ -21,7 +24,7 @@ epochs_arg=()
 # 1. The 10 maps are committed (models/paper/maps/README.md has the command that made them).
 # 2. Datasets: 3500 Cs -> Cg pairs per map.
 run lstm-planner dataset build --out "$DATA_SC" --maps "$MAPS" --pairs 3500 \
-  --teacher shortest_clearance --filter resample --nodes 24 --workers 2 --seed 0 --no-progress
+  --teacher shortest_clearance --filter vertices --nodes 12 --workers 2 --seed 0 --no-progress
 run lstm-planner dataset build --out "$DATA_RRT" --maps "$MAPS" --pairs 3500 \
   --teacher rrt_paper --filter mode --workers 2 --seed 0 --no-progress
 # 3. CAE (Table 1, linear last layer). The shipped CAE was stopped after 2 of the recipe's 60
@@ -32,7 +35,7 @@ run lstm-planner dataset build --out "$DATA_RRT" --maps "$MAPS" --pairs 3500 \
 # 4. LSTMs: the improved recipe on the consistent teacher (shipped), the paper's recipe on the
 #    paper's data (for the comparison in the model card).
 run lstm-planner train lstm --config models/configs/improved.yaml --data "$DATA_SC" \
-  --cae "$RUNS/cae_improved/model.pt" --out "$RUNS/paper_improved" --threads 2 --no-progress \
+  --cae "$RUNS/cae_improved/model.pt" --out "$RUNS/paper_improved" --threads 1 --no-progress \
   "${epochs_arg[@]}"
 run lstm-planner train lstm --config models/configs/paper.yaml --data "$DATA_RRT" \
   --cae "$RUNS/cae_improved/model.pt" --out "$RUNS/paper_faithful" --threads 2 --no-progress \

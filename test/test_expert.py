@@ -1,5 +1,7 @@
 """Expert planners: valid paths for every teacher, determinism, failures, any map geometry."""
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -8,7 +10,10 @@ from lstm_planner_core.dataset import resample_path
 from lstm_planner_core.environments import GOAL_REGION, START_REGION, generate_environment
 from lstm_planner_core.expert import (ExpertConfig, ExpertPlanner, ExpertStatus, Teacher,
                                       CellWalkChecker)
+from lstm_planner_core.map_io import load_map
 from lstm_planner_core.occupancy_map import BlockingConfig, OccupancyMap
+
+ROOT = Path(__file__).resolve().parents[1]
 
 # RRT* runs a fixed iteration budget; keep it small in tests.
 CONFIGS = {
@@ -132,6 +137,29 @@ def test_shortest_clearance_keeps_its_margin_and_is_consistent(env):
     nudged = planner.plan(start + 0.01, goal - 0.01, seed=123).path_m
     gap = np.linalg.norm(resample_path(nudged, 32) - resample_path(path, 32), axis=1)
     assert gap.mean() < 0.03  # the same route (RRT's routes differ by ~0.1-0.3 m here)
+
+
+def test_narrow_clearance_keeps_the_route_off_the_corners_of_a_narrow_passage():
+    # Paper map 1: every Cs -> Cg route squeezes through a one-cell gap between two blocks.
+    occ = load_map(ROOT / "models" / "paper" / "maps" / "map_00.yaml")
+    start, goal = np.array([-0.75, 0.75]), np.array([0.75, -0.75])
+    # Blocked squares grown by a quarter cell, the map's border too (4 x 4 fine cells a cell).
+    fine = np.pad(np.repeat(np.repeat(occ.blocked(), 4, axis=0), 4, axis=1), 1,
+                  constant_values=True)
+    rows, cols = fine.shape[0] - 2, fine.shape[1] - 2
+    grown = np.zeros((rows, cols), dtype=bool)
+    for dy in range(3):
+        for dx in range(3):
+            grown |= fine[dy:dy + rows, dx:dx + cols]
+    grazes = {}
+    for narrow in (False, True):
+        cfg = ExpertConfig(teacher=Teacher.SHORTEST_CLEARANCE, clearance_m=0.06,
+                           narrow_clearance=narrow)
+        result = ExpertPlanner(occ, BlockingConfig(), cfg).plan(start, goal, seed=0)
+        assert result.ok and path_is_free_m(occ, result.path_m)
+        cells = occ.world_to_cell(result.path_m[1:-1]) * 4.0   # interior: not the endpoints
+        grazes[narrow] = bool(segments_blocked(grown, cells[:-1], cells[1:]).any())
+    assert grazes == {False: True, True: False}
 
 
 def test_omplside_checker_is_conservative_wrt_exact_check():

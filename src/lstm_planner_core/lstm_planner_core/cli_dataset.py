@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from pathlib import Path
 
 from lstm_planner_core.cli_maps import _positive_int, read_map_dir
@@ -36,7 +37,12 @@ def _cmd_build(args: argparse.Namespace) -> int:
 
     teacher = Teacher(args.teacher)
     clearance = default_clearance_m(teacher) if args.clearance is None else args.clearance
-    expert = ExpertConfig(teacher=teacher, time_limit_s=args.time_limit, clearance_m=clearance)
+    if args.narrow_clearance and teacher != Teacher.SHORTEST_CLEARANCE:
+        print("lstm-planner dataset build: error: --narrow-clearance needs --teacher "
+              "shortest_clearance", file=sys.stderr)
+        return 2
+    expert = ExpertConfig(teacher=teacher, time_limit_s=args.time_limit, clearance_m=clearance,
+                          narrow_clearance=args.narrow_clearance)
     config = DatasetConfig(pairs_per_map=args.pairs, expert=expert, pair_sampling=args.sampling,
                            node_filter=args.filter, resample_nodes=args.nodes, seed=args.seed,
                            workers=args.workers)
@@ -120,6 +126,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     build.add_argument("--clearance", type=float, default=None, metavar="M",
                        help="clearance margin from obstacles in metres (default 0.06 for "
                             "shortest_clearance, 0 for the RRT teachers)")
+    build.add_argument("--narrow-clearance", action="store_true",
+                       help="shortest_clearance: inside the margin (narrow passages, next to "
+                            "starts and goals) keep the route a quarter cell off obstacles "
+                            "instead of grazing their corners")
     build.add_argument("--time-limit", type=_positive_float, default=1.0, metavar="SEC",
                        help="wall-clock cap per query in seconds (default 1)")
     build.add_argument("--no-progress", action="store_true", help="no progress bar")

@@ -103,6 +103,10 @@ class ExpertConfig:
             map's diagonal).
         goal_bias: probability of sampling the goal (RRT and RRT*, in [0, 1]).
         bspline_steps: ``smoothBSpline`` subdivision steps of ``rrt_paper`` (>= 0).
+        narrow_clearance: ``shortest_clearance`` only: where the route runs inside the margin
+            (narrow passages, next to a start or goal), string pulling keeps it a quarter of a
+            cell off the obstacles instead of letting it graze their corners. A learner cannot
+            reproduce a grazing path to 1e-6 cells; it can aim for the middle of a passage.
     """
 
     teacher: Teacher = Teacher.RRT_PAPER
@@ -114,6 +118,7 @@ class ExpertConfig:
     planner_range_m: float = 0.0
     goal_bias: float = 0.05
     bspline_steps: int = 3
+    narrow_clearance: bool = False
 
     def __post_init__(self) -> None:
         try:
@@ -366,6 +371,21 @@ class ExpertPlanner:
         else:
             self._margin = self._true
         self._graph: sparse.csr_matrix | None = None
+        self._narrow: CellWalkChecker | None = None
+
+    def _narrow_checker(self) -> CellWalkChecker:
+        """A checker on the true mask at ``_NARROW_SCALE`` x the resolution with every blocked
+        square (and the map's border) grown by one fine cell: a segment it clears keeps
+        ``1 / _NARROW_SCALE`` cells off every obstacle. Built on first use."""
+        if self._narrow is None:
+            k = _NARROW_SCALE
+            fine = np.repeat(np.repeat(self._true.blocked, k, axis=0), k, axis=1)
+            fine = np.pad(fine, 1, constant_values=True)
+            fine = ndimage.binary_dilation(fine, structure=np.ones((3, 3), dtype=bool))[1:-1,
+                                                                                        1:-1]
+            self._narrow = CellWalkChecker(fine, self.occupancy.resolution_m / k,
+                                           self.occupancy.origin_xy_m)
+        return self._narrow
 
     def _context(self, blocked: np.ndarray) -> _MaskContext:
         labels, _ = ndimage.label(~blocked)  # 4-connectivity: exact for closed squares
@@ -581,7 +601,8 @@ class ExpertPlanner:
 
         The polyline is split into runs of segments inside / outside the clearance margin;
         each run is pulled on its own (outside runs against the margin mask, inside runs
-        against the true mask), so pulling never drags the route into the margin.
+        against the true mask, or with ``narrow_clearance`` against the true mask a quarter
+        cell wider), so pulling never drags the route into the margin.
         """
         cells = self.occupancy.world_to_cell(points_m)
         in_zone = polyline_blocked(self._margin.blocked, cells)
@@ -593,11 +614,21 @@ class ExpertPlanner:
             stop = start
             while stop + 1 < n_seg and in_zone[stop + 1] == in_zone[start]:
                 stop += 1
-            checker = self._true.checker if in_zone[start] else self._margin.checker
-            run = _pull_run(checker, cell_list[start:stop + 2])
+            run_cells = cell_list[start:stop + 2]
+            if not in_zone[start]:
+                run = _pull_run(self._margin.checker, run_cells)
+            elif self.config.narrow_clearance:
+                k = float(_NARROW_SCALE)
+                run = _pull_run(self._narrow_checker(), [(x * k, y * k) for x, y in run_cells])
+            else:
+                run = _pull_run(self._true.checker, run_cells)
             out.append(points_m[start:stop + 2][run[1:]])
             start = stop + 1
         return np.concatenate(out, axis=0)
+
+
+_NARROW_SCALE = 4
+"""Fine cells per cell of the ``narrow_clearance`` checker (it keeps 1 / 4 cell off)."""
 
 
 def _pull_run(checker: CellWalkChecker, cells: list[tuple[float, float]]) -> list[int]:
