@@ -175,6 +175,21 @@ def test_omplside_checker_is_conservative_wrt_exact_check():
         mine = np.array([checker.segment_blocked(*row) for row in v])
         assert not (exact & ~mine).any()  # never accepts what the exact check rejects
         assert (exact == mine).mean() > 0.99
+        clearly_free = checker.segments_clearly_free(v[:, :2], v[:, 2:])
+        assert not (clearly_free & mine).any()  # its O(1) test agrees with its own walk
+
+
+def test_clearly_free_segments_are_most_short_ones_in_open_space():
+    mask = np.zeros((60, 60), dtype=bool)
+    mask[20:40, 28:32] = True
+    checker = CellWalkChecker(mask, 1.0, (0.0, 0.0))
+    rng = np.random.default_rng(2)
+    a = rng.uniform(0, 60, (2000, 2))
+    b = a + rng.normal(0, 2, (2000, 2))
+    clearly_free = checker.segments_clearly_free(a, b)
+    exact = segments_blocked(mask, a, b)
+    assert not (clearly_free & exact).any()
+    assert clearly_free.mean() > 0.6
 
 
 @pytest.mark.parametrize("kwargs", [dict(teacher="nope"), dict(time_limit_s=0.0),

@@ -211,7 +211,22 @@ class CellWalkChecker:
         # Lower bound (cells) on the distance from any point of a cell to any blocked square:
         # centre distance to the nearest blocked centre minus sqrt(2).
         centre_dist = ndimage.distance_transform_edt(~padded)
-        self.clear = np.maximum(centre_dist - math.sqrt(2.0) - 1e-6, 0.0).ravel().tolist()
+        self._clear_table = np.maximum(centre_dist - math.sqrt(2.0) - 1e-6, 0.0)
+        self.clear = self._clear_table.ravel().tolist()
+
+    def segments_clearly_free(self, starts: np.ndarray, ends: np.ndarray) -> np.ndarray:
+        """Bool ``[N]``: the O(1) test of :meth:`segment_blocked`, vectorised over segments
+        ``[N, 2] -> [N, 2]`` (cell coords). True proves a segment free; False decides nothing
+        (ask :meth:`segment_blocked`)."""
+        a = np.asarray(starts, dtype=np.float64).reshape(-1, 2)
+        b = np.asarray(ends, dtype=np.float64).reshape(-1, 2)
+        mid = 0.5 * (a + b)
+        half = 0.5 * np.hypot(*(b - a).T)
+        inside = ((mid[:, 0] >= 0.0) & (mid[:, 0] < self.cols) & (mid[:, 1] >= 0.0)
+                  & (mid[:, 1] < self.rows))
+        cx = np.where(inside, mid[:, 0], 0.0).astype(np.intp)
+        cy = np.where(inside, mid[:, 1], 0.0).astype(np.intp)
+        return inside & (half < self._clear_table[cy + 1, cx + 1])
 
     def point_blocked(self, cx: float, cy: float) -> bool:
         """Whether a cell within the tolerance of the point (cell coords) is blocked."""

@@ -190,23 +190,38 @@ class MapContext:
         return hit
 
     def segments_blocked(self, path_m: np.ndarray) -> np.ndarray:
-        """Bool ``[T - 1]``: the exact closed-square verdict on each segment of ``[T, 2]``.
+        """Bool ``[T - 1]``: the exact closed-square verdict on each segment of ``[T, 2]``
+        (T >= 2); see :meth:`segments_blocked_many`."""
+        return self.segments_blocked_many([path_m])[0]
 
-        Two tiers with the verdict of :func:`collision.polyline_blocked` (T >= 2): segments
-        the conservative checker clears are free under the exact rule; the segments it flags
-        are decided by the exact check.
+    def segments_blocked_many(self, paths_m: Sequence[np.ndarray]) -> list[np.ndarray]:
+        """The exact closed-square verdict on every segment of each path ``[T_i, 2]``
+        (T_i >= 2): bool ``[T_i - 1]`` per path.
+
+        Tiers with the verdict of :func:`collision.polyline_blocked`: a clearance test,
+        vectorised over all paths at once, frees the segments far from every obstacle for
+        their length; the conservative cell walk clears most others (free under the exact
+        rule too); the exact check decides the segments it flags.
         """
-        cells = self.occupancy.world_to_cell(np.asarray(path_m, dtype=np.float64))
+        cells = [self.occupancy.world_to_cell(np.asarray(p, dtype=np.float64)) for p in paths_m]
         fast = self._fast_checker()
-        if fast is None or not np.isfinite(cells).all():
-            return segments_blocked(self.blocked, cells[:-1], cells[1:])
-        xy = cells.tolist()
-        hit = np.array([fast.segment_blocked(*xy[i], *xy[i + 1]) for i in range(len(xy) - 1)],
-                       dtype=bool)
-        if hit.any():
-            flagged = np.flatnonzero(hit)
-            hit[flagged] = segments_blocked(self.blocked, cells[flagged], cells[flagged + 1])
-        return hit
+        if not cells:
+            return []
+        starts = np.concatenate([c[:-1] for c in cells])
+        ends = np.concatenate([c[1:] for c in cells])
+        splits = np.cumsum([c.shape[0] - 1 for c in cells])[:-1]
+        finite = np.isfinite(starts).all(axis=1) & np.isfinite(ends).all(axis=1)
+        if fast is None:
+            return np.split(segments_blocked(self.blocked, starts, ends), splits)
+        hit = ~finite
+        unsure = np.flatnonzero(finite & ~fast.segments_clearly_free(starts, ends))
+        if unsure.size:
+            a, b = starts[unsure].tolist(), ends[unsure].tolist()
+            hit[unsure] = [fast.segment_blocked(*p, *q) for p, q in zip(a, b)]
+            flagged = unsure[hit[unsure]]
+            if flagged.size:
+                hit[flagged] = segments_blocked(self.blocked, starts[flagged], ends[flagged])
+        return np.split(hit, splits)
 
     def shortcut(self, path_m: np.ndarray) -> np.ndarray:
         """Greedy forward vertex pruning (string pulling) of a free path ``[T, 2]``.
@@ -448,8 +463,8 @@ class LearnedPlanner:
 
         Returns:
             N results in input order. Each result's ``planning_time_s`` is its share of the
-            shared work (validation and the network pass, divided evenly) plus its own
-            checking, repair and fallback time.
+            shared work (validation, the network pass and the check of every proposal,
+            divided evenly) plus its own repair, shortcut and fallback time.
         """
         t0 = time.perf_counter()
         try:
@@ -500,15 +515,18 @@ class LearnedPlanner:
             if len(proposals) != len(todo):
                 raise RuntimeError(f"the proposer returned {len(proposals)} paths for "
                                    f"{len(todo)} queries")
+        pinned = {i: _pin_endpoints(p, queries[i].start_m, queries[i].goal_m)
+                  for i, p in zip(todo, proposals)}
+        bad_of = dict(zip(todo, context.segments_blocked_many([pinned[i] for i in todo])))
         shared_s = (time.perf_counter() - t0) / n
         results: list[PlanResult] = []
-        proposal_of = dict(zip(todo, proposals))
         for i, query in enumerate(queries):
             if query.rejection is not None:
                 results.append(_with_time(query.rejection, shared_s))
                 continue
             t_query = time.perf_counter()
-            result = self._finish(context, query.start_m, query.goal_m, proposal_of[i], repair)
+            result = self._finish(context, query.start_m, query.goal_m, pinned[i], bad_of[i],
+                                  repair)
             results.append(_with_time(result, shared_s + time.perf_counter() - t_query))
         return results
 
@@ -561,10 +579,9 @@ class LearnedPlanner:
         return _Query(start_m, goal_m)
 
     def _finish(self, context: MapContext, start_m: np.ndarray, goal_m: np.ndarray,
-                proposal: Any, repair: bool) -> PlanResult:
-        """Check the proposal, then repair / fall back as needed; check the result last."""
-        path = _pin_endpoints(proposal, start_m, goal_m)
-        bad = context.segments_blocked(path)
+                path: np.ndarray, bad: np.ndarray, repair: bool) -> PlanResult:
+        """Given the pinned proposal and its checked segments, repair / fall back as needed;
+        check the result last."""
         if not bad.any():
             if not self.config.shortcut_network:
                 # This very array was just checked: that check is the last one.
