@@ -122,6 +122,22 @@ def test_error_statuses(start: object, goal: object, status: PlanStatus) -> None
     assert proposer.calls == []  # rejected before the network runs
 
 
+def test_a_batch_mixing_every_status_gets_the_single_query_verdicts() -> None:
+    cases = [((-1.5, 0.0), (0.5, 0.5)), (START, GOAL), ((-0.5, 0.0), (0.5, 1.0)),
+             ((0.0, -0.5), (0.5, 0.5)), ((-0.7, 0.8), (0.7, 0.8)), ((-0.5, 0.0), (-0.1, 0.0))]
+    planner = LearnedPlanner(StraightLine(), FAST)
+    occ = wall_map()
+    batch = planner.plan_batch(occ, np.array([c[0] for c in cases]),
+                               np.array([c[1] for c in cases]))
+    single = [planner.plan(occ, s, g) for s, g in cases]
+    assert [r.status for r in batch] == [r.status for r in single]
+    assert [r.status for r in batch] == [
+        PlanStatus.START_OUTSIDE_MAP, PlanStatus.SUCCESS, PlanStatus.GOAL_OUTSIDE_MAP,
+        PlanStatus.START_OCCUPIED, PlanStatus.SUCCESS, PlanStatus.GOAL_OCCUPIED]
+    for b, one in zip(batch, single):
+        assert np.array_equal(b.path_m, one.path_m) and b.source == one.source
+
+
 def test_invalid_maps() -> None:
     planner = LearnedPlanner(StraightLine(), FAST)
     assert planner.plan(None, START, GOAL).status == PlanStatus.INVALID_MAP

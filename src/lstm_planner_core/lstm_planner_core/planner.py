@@ -177,16 +177,21 @@ class MapContext:
     def points_blocked(self, points_m: np.ndarray) -> np.ndarray:
         """Bool ``[N]``: the exact closed-square verdict on world points ``[N, 2]``.
 
-        Two tiers with the verdict of :func:`collision.points_blocked`: the conservative
-        checker clears most points in microseconds, the exact check decides the rest.
+        Tiers with the verdict of :func:`collision.points_blocked`: the clearance table frees
+        (vectorised) the points away from obstacles, the conservative checker clears most
+        others in microseconds, the exact check decides the rest.
         """
         cells = self.occupancy.world_to_cell(np.asarray(points_m, dtype=np.float64))
         fast = self._fast_checker()
         if fast is None or not np.isfinite(cells).all():
             return points_blocked(self.blocked, cells)
-        hit = np.array([fast.point_blocked(float(x), float(y)) for x, y in cells], dtype=bool)
-        if hit.any():
-            hit[hit] = points_blocked(self.blocked, cells[hit])
+        hit = np.zeros(cells.shape[0], dtype=bool)
+        unsure = np.flatnonzero(~fast.segments_clearly_free(cells, cells))  # a point: length 0
+        if unsure.size:
+            hit[unsure] = [fast.point_blocked(x, y) for x, y in cells[unsure].tolist()]
+            flagged = unsure[hit[unsure]]
+            if flagged.size:
+                hit[flagged] = points_blocked(self.blocked, cells[flagged])
         return hit
 
     def segments_blocked(self, path_m: np.ndarray) -> np.ndarray:
@@ -505,7 +510,7 @@ class LearnedPlanner:
             return [PlanResult(PlanStatus.INVALID_MAP, message=map_error,
                                planning_time_s=(time.perf_counter() - t0) / n)
                     for _ in range(n)]
-        queries = [self._validate(context, s, g) for s, g in zip(starts, goals)]
+        queries = self._validate(context, starts, goals)
         todo = [i for i, q in enumerate(queries) if q.rejection is None]
         proposals: list[np.ndarray] = []
         if todo:
@@ -542,7 +547,40 @@ class LearnedPlanner:
         return context, ""
 
     @staticmethod
-    def _validate(context: MapContext, start: Any, goal: Any) -> _Query:
+    def _validate(context: MapContext, starts: list[Any], goals: list[Any]) -> list[_Query]:
+        """Validate every query: points first, one by one; then map bounds and obstacles, for
+        all well-formed queries at once."""
+        queries = [LearnedPlanner._parse(s, g) for s, g in zip(starts, goals)]
+        ok = [i for i, q in enumerate(queries) if q.rejection is None]
+        if not ok:
+            return queries
+        occ = context.occupancy
+        points = np.stack([np.stack([queries[i].start_m, queries[i].goal_m]) for i in ok])
+        inside = occ.contains(points.reshape(-1, 2)).reshape(-1, 2)
+        hit = np.ones_like(inside)
+        hit[inside] = context.points_blocked(points[inside])
+        for k, i in enumerate(ok):
+            start_m, goal_m = queries[i].start_m, queries[i].goal_m
+            if not inside[k, 0]:
+                queries[i] = _Query(None, None, PlanResult(
+                    PlanStatus.START_OUTSIDE_MAP,
+                    message=f"start {start_m.tolist()} is outside the map {occ.extent_m}"))
+            elif not inside[k, 1]:
+                queries[i] = _Query(None, None, PlanResult(
+                    PlanStatus.GOAL_OUTSIDE_MAP,
+                    message=f"goal {goal_m.tolist()} is outside the map {occ.extent_m}"))
+            elif hit[k, 0]:
+                queries[i] = _Query(None, None, PlanResult(
+                    PlanStatus.START_OCCUPIED,
+                    message=f"start {start_m.tolist()} is in an obstacle"))
+            elif hit[k, 1]:
+                queries[i] = _Query(None, None, PlanResult(
+                    PlanStatus.GOAL_OCCUPIED, message=f"goal {goal_m.tolist()} is in an obstacle"))
+        return queries
+
+    @staticmethod
+    def _parse(start: Any, goal: Any) -> _Query:
+        """A query of two finite (x, y) points, or its INVALID_INPUT rejection."""
         points = []
         for name, value in (("start", start), ("goal", goal)):
             try:
@@ -558,25 +596,7 @@ class LearnedPlanner:
                 return _Query(None, None, PlanResult(
                     PlanStatus.INVALID_INPUT, message=f"{name} is not finite: {point.tolist()}"))
             points.append(point.copy())
-        start_m, goal_m = points
-        occ = context.occupancy
-        inside = occ.contains(np.stack(points))
-        if not inside[0]:
-            return _Query(None, None, PlanResult(
-                PlanStatus.START_OUTSIDE_MAP,
-                message=f"start {start_m.tolist()} is outside the map {occ.extent_m}"))
-        if not inside[1]:
-            return _Query(None, None, PlanResult(
-                PlanStatus.GOAL_OUTSIDE_MAP,
-                message=f"goal {goal_m.tolist()} is outside the map {occ.extent_m}"))
-        hit = context.points_blocked(np.stack(points))
-        if hit[0]:
-            return _Query(None, None, PlanResult(
-                PlanStatus.START_OCCUPIED, message=f"start {start_m.tolist()} is in an obstacle"))
-        if hit[1]:
-            return _Query(None, None, PlanResult(
-                PlanStatus.GOAL_OCCUPIED, message=f"goal {goal_m.tolist()} is in an obstacle"))
-        return _Query(start_m, goal_m)
+        return _Query(points[0], points[1])
 
     def _finish(self, context: MapContext, start_m: np.ndarray, goal_m: np.ndarray,
                 path: np.ndarray, bad: np.ndarray, repair: bool) -> PlanResult:
