@@ -17,6 +17,7 @@ from lstm_planner_core.dataset import (MANIFEST_NAME, DatasetConfig, DatasetErro
                                        build_dataset, load_dataset, manifest_hash, mode_filter,
                                        resample_keep_vertices, resample_path, shard_name)
 from lstm_planner_core.expert import ExpertConfig, Teacher
+from lstm_planner_core.map_io import load_map
 from lstm_planner_core.occupancy_map import OccupancyMap
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -70,25 +71,21 @@ def test_resample_keep_vertices_keeps_corners_and_splits_the_longest_segments():
         resample_keep_vertices(path, 1)
 
 
-def test_vertex_filter_keeps_paths_through_a_one_cell_gap_that_arc_length_loses(tmp_path):
-    # A wall with a one-cell gap: every route bends through it at tight corners.
-    grid = np.zeros((40, 40), dtype=np.int8)
-    grid[:, 19:21] = 100
-    grid[25, 19:21] = 0
-    occ = OccupancyMap(grid, 0.05, (0.0, 0.0))
+def test_vertex_filter_keeps_the_paths_through_a_narrow_gap_that_arc_length_loses(tmp_path):
+    # Paper map 1: every Cs -> Cg route bends through a one-cell gap between two blocks.
+    occ = load_map(ROOT / "models" / "paper" / "maps" / "map_00.yaml")
     kept = {}
     for node_filter in ("resample", "vertices"):
-        cfg = DatasetConfig(pairs_per_map=20, pair_sampling="anywhere", node_filter=node_filter,
-                            resample_nodes=10, workers=1, min_pair_distance_m=0.5,
-                            expert=ExpertConfig(teacher=Teacher.SHORTEST_CLEARANCE,
-                                                clearance_m=0.1))
+        cfg = DatasetConfig(pairs_per_map=20, node_filter=node_filter, resample_nodes=12,
+                            workers=1, expert=ExpertConfig(teacher=Teacher.SHORTEST_CLEARANCE,
+                                                           clearance_m=0.06))
         summary = build_dataset(tmp_path / node_filter, cfg, maps=[occ],
                                 show_progress_bar=False)
         (sample,) = load_dataset(tmp_path / node_filter)
         assert all(path_is_free_m(occ, p.astype(np.float64)) for p in sample.paths)
         kept[node_filter] = summary.paths_kept
-    assert kept["vertices"] == 20       # every pair is solvable through the gap
-    assert kept["resample"] < kept["vertices"]
+    assert kept["vertices"] == 20       # the expert's own polylines: all free
+    assert kept["resample"] <= 10       # corners cut: most collide and are dropped
 
 
 @pytest.mark.parametrize("kwargs", [dict(pairs_per_map=0), dict(pair_sampling="x"),

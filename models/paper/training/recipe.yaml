@@ -1,4 +1,4 @@
-# /work/main/install/lstm_planner_core/lib/lstm_planner_core/lstm-planner train lstm --config models/configs/improved.yaml --data data/paper_sc --cae runs/cae_improved/model.pt --out runs/paper_improved --threads 2 --no-progress
+# /work/main/install/lstm_planner_core/lib/lstm_planner_core/lstm-planner train lstm --config models/configs/improved.yaml --data data/paper_v12 --cae runs/cae_improved/model.pt --out runs/paper_v12_e80 --epochs 80 --threads 1 --no-progress --resume runs/paper_v12_e80/last.pt
 lstm:
   model:
     code_size: 108
@@ -10,7 +10,7 @@ lstm:
     bias: true
     init_range: 0.1
     output_mode: residual
-  epochs: 50
+  epochs: 80
   batch_size: 200
   learning_rate: 0.002
   lr_schedule: cosine
@@ -21,9 +21,13 @@ lstm:
   feedback_noise_std: 0.005
   detach_feedback: false
   mirror_augment: true
+  augment: none
+  finetune_encoder: false
+  encoder_learning_rate: 0.0001
+  device: cpu
   collision_weight: 1.0
   collision_margin: 0.02
-  collision_samples: 4
+  collision_samples: 8
   extra_goal_steps: 2
   val_fraction: 0.05
   val_max_queries: 300
@@ -37,5 +41,5 @@ lstm:
     keep_final_node: true
     dtype: float32
   seed: 0
-  num_threads: 2
+  num_threads: 1
   plot_every: 1
