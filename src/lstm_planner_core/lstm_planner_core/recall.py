@@ -10,9 +10,10 @@ same inputs give the same path, bit for bit.
 Speed: the code branch of the network has no recurrence, so its contribution to the first LSTM
 layer's gates (plus all constant biases) is computed once per map (:class:`MapContext`); the
 goal's contribution to the path branch once per query. What is left per step is one fused
-matrix product per LSTM layer. Measured on the 2-core dev machine under full load, paper-size
-network (2 x 120): ~40 us per step, ~0.4 ms for a 10-node query, ~1.5 ms per map context;
-batched ~17 us per query per 10 steps. For a process that recalls single queries, run torch with
+matrix product per LSTM layer and a dozen in-place element-wise ops. Measured on the quiet
+2-core dev machine, paper-size network (2 x 120), one thread: ~31 us per step (~10 us of it the
+two matrix-vector products, the rest numpy's per-call overhead), 0.34 ms for the shipped
+12-node model's 11 steps, ~1.4 ms per map context; ~68 us per query in batches of 1000. For a process that recalls single queries, run torch with
 one thread and preferably ``OPENBLAS_NUM_THREADS=1`` (threaded BLAS only contends on such tiny
 products; the CAE encode took ~100 ms with 2 torch threads on a loaded machine vs ~1 ms).
 
