@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 import torch
@@ -62,9 +64,10 @@ def test_step_limit_and_start_at_goal():
     assert res.reached_goal and res.steps == 0 and res.path.shape == (2, 2)
 
 
-@pytest.mark.parametrize("dtype,tol", [("float32", 1e-6), ("float64", 1e-12)])
-def test_batched_equals_single(dtype, tol):
-    model = random_model(TINY_RESIDUAL, seed=3)
+@pytest.mark.parametrize("dtype,tol,hypotheses", [("float32", 1e-6, 1), ("float64", 1e-12, 1),
+                                                  ("float32", 1e-6, 3)])
+def test_batched_equals_single(dtype, tol, hypotheses):
+    model = random_model(dataclasses.replace(TINY_RESIDUAL, hypotheses=hypotheses), seed=3)
     recaller = Recaller(model, RecallConfig(goal_threshold=0.2, max_steps=15, dtype=dtype))
     rng = np.random.default_rng(1)
     images = (rng.random((2, 100, 100)) > 0.9).astype(np.float32)
@@ -84,7 +87,8 @@ def test_batched_equals_single(dtype, tol):
     assert [p.shape[0] for p in batch.as_list()] == batch.lengths.tolist()
 
 
-@pytest.mark.parametrize("config", [TINY_LSTM, TINY_RESIDUAL])
+@pytest.mark.parametrize("config", [TINY_LSTM, TINY_RESIDUAL,
+                                    dataclasses.replace(TINY_RESIDUAL, hypotheses=3)])
 def test_engine_matches_the_torch_network(config):
     model = random_model(config, seed=5)
     recaller = Recaller(model, RecallConfig(goal_threshold=1e-9, max_steps=10,

@@ -8,11 +8,13 @@ import numpy as np
 import pytest
 import torch
 
-from lstm_fixtures import (TINY_RESIDUAL, fake_samples, tiny_cae_checkpoint, tiny_config)
+from lstm_fixtures import (TINY_RESIDUAL, FakeMapSamples, fake_samples, tiny_cae_checkpoint,
+                           tiny_config)
 from lstm_planner_core import cli
 from lstm_planner_core.checkpoint import CheckpointError, load_model, read_checkpoint
 from lstm_planner_core.collision import segments_blocked
-from lstm_planner_core.environments import GOAL_REGION, START_REGION, generate_environment
+from lstm_planner_core.environments import (GOAL_REGION, START_REGION, Box,
+                                            environment_from_obstacles, generate_environment)
 from lstm_planner_core.networks import CAE, CAEConfig, ConfigError, PathLSTM
 from lstm_planner_core.training import (CAETrainConfig, LSTMTrainConfig, _collision_term,
                                         clearance_field, load_recipe, lstm_loss, mirror_image,
@@ -161,3 +163,38 @@ def test_cli_train_cae(tmp_path, capsys):
     assert "CAE: best val MSE" in capsys.readouterr().out
     assert cli.main(["train", "lstm", "--data", str(tmp_path / "nodata"), "--out",
                      str(tmp_path / "x")]) == 2
+
+
+def test_hypotheses_head_learns_both_routes_where_a_single_output_averages_them():
+    # One centre block; every query has two expert paths, around either side of it.
+    boxes = (Box(-0.3, -0.3, 0.3, 0.3),)
+    env = environment_from_obstacles(boxes)
+    rng = np.random.default_rng(0)
+    s, g = START_REGION.sample(rng, 12), GOAL_REGION.sample(rng, 12)
+    corners = [np.array([0.75, 0.75]), np.array([-0.75, -0.75])]
+    paths = np.concatenate([np.stack([s, (s + c) / 2, np.broadcast_to(c, s.shape), (c + g) / 2,
+                                      g], axis=1) for c in corners]).astype(np.float32)
+    sample = FakeMapSamples(env.occupancy, boxes, np.concatenate([s, s]).astype(np.float32),
+                            np.concatenate([g, g]).astype(np.float32), paths)
+    miss = {}
+    for k in (1, 2):
+        model = dataclasses.replace(TINY_RESIDUAL, hypotheses=k)
+        config = tiny_config(model=model, val_fraction=0.05)
+        data = prepare_lstm_data([sample], CAE().eval(), config)
+        torch.manual_seed(0)
+        lstm = PathLSTM(model)
+        opt = torch.optim.Adam(lstm.parameters(), lr=1e-2)
+        idx = torch.arange(data.paths.shape[0])
+        for _ in range(300):
+            loss, parts = lstm_loss(lstm, data, idx, config, 0.0, None)
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+        assert ("score_ce" in parts) == (k > 1)
+        with torch.no_grad():
+            nodes = lstm.rollout(data.codes[data.map_index], data.paths[:, 0],
+                                 data.paths[:, 4], 4).numpy()
+        corner_node = nodes[:, 1]       # recalled node 2: the corner of the route taken
+        miss[k] = np.min([np.linalg.norm(corner_node - c, axis=1) for c in corners], axis=0)
+    assert np.median(miss[1]) > 0.5     # the average of the two routes: into the block
+    assert np.median(miss[2]) < 0.2     # one route or the other

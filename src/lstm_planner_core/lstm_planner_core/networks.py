@@ -156,6 +156,10 @@ class PathLSTMConfig:
             torch's default initialisation.
         output_mode: ``absolute`` (paper: the output is the next node) or ``residual`` (the
             output is added to the previous node).
+        hypotheses: next-node hypotheses K the head proposes per step (1: the paper's single
+            output). With K > 1 the head also scores them, recall follows the best-scored one,
+            and training is winner-takes-all: where the expert's route could pass an obstacle
+            on either side, one hypothesis can learn each side instead of their average.
     """
 
     code_size: int = CODE_SIZE
@@ -167,9 +171,11 @@ class PathLSTMConfig:
     bias: bool = False
     init_range: float = 0.1
     output_mode: str = "absolute"
+    hypotheses: int = 1
 
     def __post_init__(self) -> None:
-        for name in ("code_size", "code_hidden", "path_hidden", "hidden_size", "num_layers"):
+        for name in ("code_size", "code_hidden", "path_hidden", "hidden_size", "num_layers",
+                     "hypotheses"):
             if getattr(self, name) < 1:
                 raise ConfigError(f"{name} must be >= 1, got {getattr(self, name)}")
         _check_choice("branch_activation", self.branch_activation, _ACTIVATIONS)
@@ -275,7 +281,10 @@ class PathLSTM(nn.Module):
             config.num_layers - 1)
         self.cells = nn.ModuleList(
             nn.LSTMCell(size, config.hidden_size, bias=config.bias) for size in sizes)
-        self.head = nn.Linear(config.hidden_size, POINT_DIM, bias=config.bias)
+        k = config.hypotheses
+        # K points, then (with K > 1) K scores.
+        self.head = nn.Linear(config.hidden_size, k * POINT_DIM + (k if k > 1 else 0),
+                              bias=config.bias)
         _init_uniform(self, config.init_range)
 
     def code_features(self, codes: torch.Tensor) -> torch.Tensor:
@@ -301,8 +310,16 @@ class PathLSTM(nn.Module):
             state: the state after the previous step.
 
         Returns:
-            The next node ``[B, 2]`` and the new state.
+            The next node ``[B, 2]`` (the best-scored hypothesis) and the new state.
         """
+        points, scores, state = self.step_hypotheses(code_feat, prev, goal, state)
+        return _pick(points, _best(scores)), state
+
+    def step_hypotheses(self, code_feat: torch.Tensor, prev: torch.Tensor, goal: torch.Tensor,
+                        state: LSTMState
+                        ) -> tuple[torch.Tensor, torch.Tensor | None, LSTMState]:
+        """One step's hypotheses ``[B, K, 2]``, their scores ``[B, K]`` (None for K = 1) and
+        the new state; arguments as :meth:`step`."""
         path_feat = self.branch_act(self.path_branch(torch.cat([prev, goal], dim=1)))
         x = torch.cat([code_feat, path_feat], dim=1)
         h_new, c_new = [], []
@@ -312,9 +329,12 @@ class PathLSTM(nn.Module):
             c_new.append(c)
             x = h
         out = self.head(x)
+        k = self.config.hypotheses
+        points = out[:, :k * POINT_DIM].reshape(-1, k, POINT_DIM)
+        scores = out[:, k * POINT_DIM:] if k > 1 else None
         if self.config.output_mode == "residual":
-            out = prev + out
-        return out, LSTMState(h=h_new, c=c_new)
+            points = prev[:, None] + points
+        return points, scores, LSTMState(h=h_new, c=c_new)
 
     def rollout(self, codes: torch.Tensor, starts: torch.Tensor, goals: torch.Tensor,
                 steps: int, teacher: torch.Tensor | None = None,
@@ -337,23 +357,69 @@ class PathLSTM(nn.Module):
                 through the closed loop, as the paper).
 
         Returns:
-            Recalled nodes ``[B, steps, 2]``.
+            Recalled nodes ``[B, steps, 2]`` (the best-scored hypothesis of each step).
+        """
+        return self.rollout_hypotheses(codes, starts, goals, steps, teacher, teacher_mask,
+                                       feedback_noise, detach_feedback)[0]
+
+    def rollout_hypotheses(self, codes: torch.Tensor, starts: torch.Tensor,
+                           goals: torch.Tensor, steps: int,
+                           teacher: torch.Tensor | None = None,
+                           teacher_mask: torch.Tensor | None = None,
+                           feedback_noise: torch.Tensor | None = None,
+                           detach_feedback: bool = False,
+                           choose_by: torch.Tensor | None = None
+                           ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor | None]:
+        """:meth:`rollout` with every step's hypotheses.
+
+        ``choose_by``: optional ``[B, steps, 2]`` targets; each step then follows the
+        hypothesis nearest to its target (winner-takes-all training) instead of the
+        best-scored one.
+
+        Returns:
+            The followed nodes ``[B, steps, 2]``, all hypotheses ``[B, steps, K, 2]`` and
+            their scores ``[B, steps, K]`` (None for K = 1).
         """
         if (teacher is None) != (teacher_mask is None):
             raise ValueError("teacher and teacher_mask go together")
         code_feat = self.code_features(codes)
         state = self.initial_state(starts.shape[0], starts)
         prev = starts
-        outs = []
+        outs, all_points, all_scores = [], [], []
         for k in range(steps):
-            out, state = self.step(code_feat, prev, goals, state)
+            points, scores, state = self.step_hypotheses(code_feat, prev, goals, state)
+            if choose_by is not None:
+                which = nearest_hypothesis(points, choose_by[:, k])
+            else:
+                which = _best(scores)
+            out = _pick(points, which)
             outs.append(out)
+            all_points.append(points)
+            all_scores.append(scores)
             prev = out.detach() if detach_feedback else out
             if teacher is not None:
                 prev = torch.where(teacher_mask[:, k:k + 1], teacher[:, k], prev)
             if feedback_noise is not None:
                 prev = prev + feedback_noise[:, k]
-        return torch.stack(outs, dim=1)
+        scores_out = None if all_scores[0] is None else torch.stack(all_scores, dim=1)
+        return torch.stack(outs, dim=1), torch.stack(all_points, dim=1), scores_out
+
+
+def nearest_hypothesis(points: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+    """Index ``[B]`` of the hypothesis ``points [B, K, 2]`` nearest to ``target [B, 2]``."""
+    return ((points - target[:, None]) ** 2).sum(-1).argmin(dim=1)
+
+
+def _best(scores: torch.Tensor | None) -> torch.Tensor | None:
+    """Index ``[B]`` of the best-scored hypothesis (None: there is only one)."""
+    return None if scores is None else scores.argmax(dim=1)
+
+
+def _pick(points: torch.Tensor, which: torch.Tensor | None) -> torch.Tensor:
+    """``[B, 2]``: hypothesis ``which [B]`` of ``points [B, K, 2]`` (None: the only one)."""
+    if which is None:
+        return points[:, 0]
+    return points[torch.arange(points.shape[0], device=points.device), which]
 
 
 def count_parameters(module: nn.Module) -> int:

@@ -202,8 +202,9 @@ class _Engine:
             fused = np.concatenate([w_ih, w_hh], axis=1) * scale[:, None]
             self.fused_t.append(np.ascontiguousarray(fused.T))
             self.bias.append(b)
-        self.head_t = np.ascontiguousarray(sd["head.weight"].T)     # [H, 2]
+        self.head_t = np.ascontiguousarray(sd["head.weight"].T)     # [H, 2K (+ K scores)]
         self.head_b = sd.get("head.bias")
+        self.hypotheses = cfg.hypotheses
 
     def gate_const(self, codes: np.ndarray) -> np.ndarray:
         """``[M, 4H]`` constant first-layer gate input of codes ``[M, 108]``."""
@@ -265,6 +266,9 @@ class _Engine:
         out = np.empty((b, 2), dtype=dt)
         diff = np.empty((b, 2), dtype=dt)
         act, head_t, head_b, residual = self.act, self.head_t, self.head_b, self.residual
+        k_hyp = self.hypotheses
+        head_out = np.empty((b, head_t.shape[1]), dtype=dt)
+        rows = np.arange(b)
         for k in range(config.max_steps if active.any() else 0):
             np.matmul(prev, self.path_prev_t, out=z)
             z += goal_part
@@ -285,9 +289,16 @@ class _Engine:
                 np.multiply(s_out, tanh_c, out=slot)
                 if next_in is not None:
                     next_in[...] = slot
-            np.matmul(slot, head_t, out=out)
-            if head_b is not None:
-                out += head_b
+            if k_hyp == 1:
+                np.matmul(slot, head_t, out=out)
+                if head_b is not None:
+                    out += head_b
+            else:  # follow the best-scored hypothesis
+                np.matmul(slot, head_t, out=head_out)
+                if head_b is not None:
+                    head_out += head_b
+                best = head_out[:, 2 * k_hyp:].argmax(axis=1)
+                out[...] = head_out[:, :2 * k_hyp].reshape(b, k_hyp, 2)[rows, best]
             if residual:
                 out += prev
             nodes[:, k] = out

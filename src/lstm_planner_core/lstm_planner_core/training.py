@@ -145,6 +145,9 @@ class LSTMTrainConfig:
         collision_weight: weight of the collision-aware hinge term (0 = off).
         collision_margin: clearance (network units) below which a point is penalised.
         collision_samples: points sampled per recalled segment for that term.
+        score_weight: with a multi-hypothesis head (``hypotheses > 1``), weight of the
+            cross-entropy that teaches the scores which hypothesis won (the nearest to the
+            expert's node, which is also the one fed back while training).
         extra_goal_steps: train this many steps past each path's end with the goal as the
             target (0 in the paper), so that recall homes in on the goal and stops.
         val_fraction: share of each map's queries held out for validation.
@@ -175,6 +178,7 @@ class LSTMTrainConfig:
     collision_weight: float = 0.0
     collision_margin: float = 0.02
     collision_samples: int = 4
+    score_weight: float = 0.01
     extra_goal_steps: int = 0
     val_fraction: float = 0.05
     val_max_queries: int = 300
@@ -204,7 +208,8 @@ class LSTMTrainConfig:
         if not _valid_device(self.device):
             raise ConfigError(f"device must be cpu, cuda, cuda:N or auto, got {self.device!r}")
         for name in ("feedback_noise_std", "collision_weight", "collision_margin", "grad_clip",
-                     "min_lr_factor", "teacher_forcing_epochs", "extra_goal_steps"):
+                     "min_lr_factor", "teacher_forcing_epochs", "extra_goal_steps",
+                     "score_weight"):
             if getattr(self, name) < 0:
                 raise ConfigError(f"{name} must be >= 0, got {getattr(self, name)}")
 
@@ -717,6 +722,10 @@ def _batch_codes(data: LSTMData, maps: torch.Tensor, encoder: CAE | None) -> tor
     return encoder.encode(images)[inverse]
 
 
+_LOSER_SHARE = 0.05
+"""Relaxed winner-takes-all: weight of the mean error of all hypotheses, next to the winner's."""
+
+
 def lstm_loss(lstm: PathLSTM, data: LSTMData, idx: torch.Tensor, config: LSTMTrainConfig,
               tf_prob: float, gen: torch.Generator | None, encoder: CAE | None = None
               ) -> tuple[torch.Tensor, dict[str, float]]:
@@ -743,12 +752,25 @@ def lstm_loss(lstm: PathLSTM, data: LSTMData, idx: torch.Tensor, config: LSTMTra
     if config.feedback_noise_std > 0:
         noise = (torch.randn(targets.shape, generator=gen)
                  * config.feedback_noise_std).to(device)
-    pred = lstm.rollout(codes, starts, goals, steps, teacher=teacher, teacher_mask=teacher_mask,
-                        feedback_noise=noise, detach_feedback=config.detach_feedback)
+    multi = lstm.config.hypotheses > 1
+    pred, points, scores = lstm.rollout_hypotheses(
+        codes, starts, goals, steps, teacher=teacher, teacher_mask=teacher_mask,
+        feedback_noise=noise, detach_feedback=config.detach_feedback,
+        choose_by=targets if multi else None)
     sq = ((pred - targets) ** 2).sum(-1)
     node_mse = (sq * mask).sum() / mask.sum().clamp_min(1)
     loss = node_mse
     parts = {"node_mse": float(node_mse.detach())}
+    if multi:
+        # Relaxed winner-takes-all: the losers get a small share, so none is left untrained.
+        all_sq = ((points - targets[:, :, None]) ** 2).sum(-1)                  # [B, S, K]
+        loss = loss + _LOSER_SHARE * (all_sq.mean(-1) * mask).sum() / mask.sum().clamp_min(1)
+        winner = all_sq.detach().argmin(-1)                                     # [B, S]
+        ce = F.cross_entropy(scores.reshape(-1, scores.shape[-1]), winner.reshape(-1),
+                             reduction="none").reshape(winner.shape)
+        score_loss = (ce * mask).sum() / mask.sum().clamp_min(1)
+        loss = loss + config.score_weight * score_loss
+        parts["score_ce"] = float(score_loss.detach())
     if config.collision_weight > 0:
         fields = data.clearance[data.map_index[idx]]
         col = _collision_term(pred, starts, mask, fields, config.collision_margin,
