@@ -7,7 +7,8 @@ description: >
   previous node + output), 2 extra training steps past the goal with the goal as target
   (recall homes in and stops), scheduled teacher forcing 0.5 -> 0 over the first 12 epochs
   then pure closed loop, feedback noise, mirror augmentation across y = -x, collision-aware
-  hinge loss, cosine learning-rate schedule, gradient clipping.
+  hinge loss, cosine learning-rate schedule, gradient clipping, a two-hypothesis output trained
+  winner-takes-all (recall follows the best-scored hypothesis).
 cae:
   model:
     channels: [12, 6, 3]
@@ -34,7 +35,8 @@ lstm:
     bias: true                    # deviation
     init_range: 0.1
     output_mode: residual         # deviation
-  epochs: 80                      # 50 gave the same Table 3 mean (98.45%), worst map 90.9%
+    hypotheses: 2                 # deviation: two next-node hypotheses, winner-takes-all
+  epochs: 80
   batch_size: 200
   learning_rate: 0.002
   lr_schedule: cosine             # deviation

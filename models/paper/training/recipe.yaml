@@ -1,4 +1,4 @@
-# /work/main/install/lstm_planner_core/lib/lstm_planner_core/lstm-planner train lstm --config models/configs/improved.yaml --data data/paper_v12 --cae runs/cae_improved/model.pt --out runs/paper_v12_e80 --epochs 80 --threads 1 --no-progress --resume runs/paper_v12_e80/last.pt
+# /work/main/install/lstm_planner_core/lib/lstm_planner_core/lstm-planner train lstm --config runs/improved_h2.yaml --data data/paper_v12 --cae runs/cae_improved/model.pt --out runs/paper_v12_h2 --threads 1 --no-progress
 lstm:
   model:
     code_size: 108
@@ -10,6 +10,7 @@ lstm:
     bias: true
     init_range: 0.1
     output_mode: residual
+    hypotheses: 2
   epochs: 80
   batch_size: 200
   learning_rate: 0.002
@@ -28,6 +29,7 @@ lstm:
   collision_weight: 1.0
   collision_margin: 0.02
   collision_samples: 8
+  score_weight: 0.01
   extra_goal_steps: 2
   val_fraction: 0.05
   val_max_queries: 300
