@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 from lstm_planner_core.collision import path_is_free_m
+from lstm_planner_core.map_io import load_map
 from lstm_planner_core.occupancy_map import BlockingConfig, OccupancyMap
 from lstm_planner_core.planner import (LearnedPlanner, MapContext, ModelLoadError,
                                        PlannerConfig, PlannerConfigError)
@@ -408,3 +409,18 @@ def test_two_tier_checks_give_the_exact_verdict() -> None:
                               points_blocked(occ.blocked(), occ.world_to_cell(path_m)))
         short = ctx.shortcut(path_m) if not exact.any() else path_m
         assert not polyline_blocked(occ.blocked(), occ.world_to_cell(short)).any() or exact.any()
+
+
+def test_the_network_path_ends_at_the_goal_without_a_step_back() -> None:
+    # The shipped model on paper map 1: the node that comes within the tolerance is replaced by
+    # the goal, so no kept node lies within it (a kept one could lie past the goal).
+    root = Path(__file__).resolve().parents[1]
+    occ = load_map(root / "models" / "paper" / "maps" / "map_00.yaml")
+    planner = LearnedPlanner.from_model_dir(root / "models" / "paper", FAST)
+    rng = np.random.default_rng(0)
+    starts = rng.uniform([-1.0, 0.5], [-0.5, 1.0], (20, 2))
+    goals = rng.uniform([0.5, -1.0], [1.0, -0.5], (20, 2))
+    for result, goal in zip(planner.plan_batch(occ, starts, goals, allow_repair=False), goals):
+        path = result.path_m
+        assert np.array_equal(path[-1], goal)
+        assert (np.linalg.norm(path[1:-1] - goal, axis=1) > FAST.goal_tolerance_m).all()

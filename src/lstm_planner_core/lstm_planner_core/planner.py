@@ -296,7 +296,8 @@ class NetworkProposer:
     computed once and kept in the map context. All queries of one call are recalled in one
     batched pass (a single query is a batch of one: the same engine, the same path). The goal
     threshold is ``goal_tolerance_m`` in network units, but never below one network cell,
-    the finest distance the network can resolve on a large map.
+    the finest distance the network can resolve on a large map; the node that comes within
+    it is replaced by the goal.
     """
 
     _EXTRAS_KEY = "recall_context"
@@ -332,8 +333,11 @@ class NetworkProposer:
         with self._lock:
             recaller = self._recallers.get(threshold)
             if recaller is None:
+                # The node that came within the tolerance is replaced by the goal itself: kept,
+                # it can lie just past the goal, and the path would end with a step back.
                 recaller = Recaller(self.model, RecallConfig(
-                    goal_threshold=threshold, max_steps=self.config.max_recall_steps))
+                    goal_threshold=threshold, max_steps=self.config.max_recall_steps,
+                    keep_final_node=False))
                 self._recallers[threshold] = recaller
             return recaller
 
