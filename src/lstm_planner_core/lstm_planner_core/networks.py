@@ -22,7 +22,8 @@ its contribution to the first LSTM layer's gates is constant for a map; recall p
 once per map (:mod:`lstm_planner_core.recall`).
 
 Deviations from the paper are config options: ``bias``, ``output_mode="residual"`` (predict the
-step from the previous node instead of the absolute node), other activations, other sizes.
+step from the previous node instead of the absolute node), ``hypotheses`` (K scored next-node
+proposals, recall follows the best; trained winner-takes-all), other activations, other sizes.
 """
 
 from __future__ import annotations
