@@ -55,4 +55,5 @@ lstm:
   recall:
     goal_threshold: 0.05
     max_steps: 40
+    keep_final_node: false        # the node within the threshold is replaced by the goal
   seed: 0

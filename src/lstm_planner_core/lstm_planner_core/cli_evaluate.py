@@ -10,7 +10,10 @@
     lengths  recalled path length vs the expert's and vs the shortest path (lengths.json)
     latency  single-query and batched recall time (latency.json)
 
-Every result is also written as JSON (``summary.json``) next to the CSV / PNG files in --out.
+Recall stops at the first node within the goal threshold; that node is replaced by the goal
+(as the planner does: kept, it can lie just past the goal, and the path ends with a step
+back), or kept with --keep-final-node. Every result is also written as JSON (``summary.json``)
+next to the CSV / PNG files in --out.
 """
 
 from __future__ import annotations
@@ -45,6 +48,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         p.add_argument("--goal-threshold", type=float, help="recall stop distance "
                        "(network units; default: the model's training setting)")
         p.add_argument("--max-steps", type=int, help="recall step limit (default: model's)")
+        p.add_argument("--keep-final-node", action="store_true",
+                       help="keep the recalled node that came within the goal threshold before "
+                            "joining the goal (default: it is replaced by the goal, as the "
+                            "planner does; kept, it can lie past the goal)")
         p.add_argument("--threads", type=int, default=1,
                        help="torch threads (1 is fastest for recall on a shared machine)")
 
@@ -111,7 +118,8 @@ def _setup(args: argparse.Namespace) -> tuple[Any, list[Any]]:
     torch.set_num_threads(args.threads)
     model = load_model(args.model)
     config = model_recall_config(model, goal_threshold=args.goal_threshold,
-                                 max_steps=args.max_steps)
+                                 max_steps=args.max_steps,
+                                 keep_final_node=bool(args.keep_final_node))
     samples: list[Any] = []
     if getattr(args, "data", None) is not None:
         from lstm_planner_core.dataset import load_dataset
