@@ -92,6 +92,14 @@ def test_collision_term_penalises_paths_through_obstacles():
     assert float(_collision_term(around, start, mask, fields, 0.0, 8)) == 0.0
 
 
+def test_clearance_field_counts_the_map_border_as_an_obstacle():
+    field = clearance_field(np.zeros((100, 100), np.float32))    # an empty map
+    cell = 0.02
+    assert field[50, 0] == pytest.approx(0.5 * cell)             # the cell at the border
+    assert field[50, 50] == pytest.approx(49.5 * cell)
+    assert field[0, 0] == pytest.approx(0.5 * cell) and (field > 0).all()
+
+
 def test_train_lstm_writes_a_loadable_run_and_resumes_identically(tmp_path):
     samples = fake_samples(n=30)
     cae = tiny_cae_checkpoint()

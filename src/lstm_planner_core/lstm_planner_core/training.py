@@ -593,15 +593,15 @@ def mirror_points(points: np.ndarray) -> np.ndarray:
 def clearance_field(image: np.ndarray) -> np.ndarray:
     """Signed clearance float32 ``[N, N]`` of a network image (network units per cell).
 
-    Positive in free cells (distance from the cell centre to the nearest blocked cell's edge,
-    approximately), negative inside obstacles.
+    Positive in free cells (distance from the cell centre to the nearest blocked cell's edge
+    or the map's border, approximately: outside the map counts as blocked, as in the exact
+    check), negative inside obstacles.
     """
     blocked = np.asarray(image) > 0.5
     cell = 2.0 / blocked.shape[0]
-    if not blocked.any():
-        return np.full(blocked.shape, 2.0, dtype=np.float32)
-    outside = ndimage.distance_transform_edt(~blocked) - 0.5
-    inside = ndimage.distance_transform_edt(blocked) - 0.5
+    ringed = np.pad(blocked, 1, constant_values=True)
+    outside = ndimage.distance_transform_edt(~ringed)[1:-1, 1:-1] - 0.5
+    inside = ndimage.distance_transform_edt(blocked) - 0.5 if blocked.any() else 0.0
     return (np.where(blocked, -inside, outside) * cell).astype(np.float32)
 
 
