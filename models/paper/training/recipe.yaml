@@ -1,4 +1,4 @@
-# /work/main/install/lstm_planner_core/lib/lstm_planner_core/lstm-planner train lstm --config runs/improved_h2.yaml --data data/paper_v12 --cae runs/cae_improved/model.pt --out runs/paper_v12_h2 --threads 1 --no-progress
+# /work/main/install/lstm_planner_core/lib/lstm_planner_core/lstm-planner train lstm --config models/configs/improved.yaml --data data/paper_v12 --cae runs/cae_improved/model.pt --out runs/paper_v12_h2b --threads 1 --no-progress
 lstm:
   model:
     code_size: 108
@@ -40,7 +40,7 @@ lstm:
   recall:
     goal_threshold: 0.05
     max_steps: 40
-    keep_final_node: true
+    keep_final_node: false
     dtype: float32
   seed: 0
   num_threads: 1
