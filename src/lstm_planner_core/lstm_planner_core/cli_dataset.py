@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 from pathlib import Path
 
+from lstm_planner_core.cli import UserError
 from lstm_planner_core.cli_maps import _positive_int, read_map_dir
 
 
@@ -38,9 +38,7 @@ def _cmd_build(args: argparse.Namespace) -> int:
     teacher = Teacher(args.teacher)
     clearance = default_clearance_m(teacher) if args.clearance is None else args.clearance
     if args.narrow_clearance and teacher != Teacher.SHORTEST_CLEARANCE:
-        print("lstm-planner dataset build: error: --narrow-clearance needs --teacher "
-              "shortest_clearance", file=sys.stderr)
-        return 2
+        raise UserError("--narrow-clearance needs --teacher shortest_clearance")
     expert = ExpertConfig(teacher=teacher, time_limit_s=args.time_limit, clearance_m=clearance,
                           narrow_clearance=args.narrow_clearance)
     config = DatasetConfig(pairs_per_map=args.pairs, expert=expert, pair_sampling=args.sampling,

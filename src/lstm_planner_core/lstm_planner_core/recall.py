@@ -13,9 +13,10 @@ goal's contribution to the path branch once per query. What is left per step is 
 matrix product per LSTM layer and a dozen in-place element-wise ops. Measured on the quiet
 2-core dev machine, paper-size network (2 x 120), one thread: ~31 us per step (~10 us of it the
 two matrix-vector products, the rest numpy's per-call overhead), 0.34 ms for the shipped
-12-node model's 11 steps, ~1.4 ms per map context; ~68 us per query in batches of 1000. For a process that recalls single queries, run torch with
-one thread and preferably ``OPENBLAS_NUM_THREADS=1`` (threaded BLAS only contends on such tiny
-products; the CAE encode took ~100 ms with 2 torch threads on a loaded machine vs ~1 ms).
+12-node model's 11 steps, ~1.4 ms per map context; ~68 us per query in batches of 1000. For a
+process that recalls single queries, run torch with one thread and preferably
+``OPENBLAS_NUM_THREADS=1`` (threaded BLAS only contends on such tiny products; the CAE encode
+took ~100 ms with 2 torch threads on a loaded machine vs ~1 ms).
 
 Everything here is in the network frame (normalised ``[-1, 1]^2``, see
 :mod:`lstm_planner_core.frames`): points are float64 ``[..., 2]``, images float32
