@@ -37,6 +37,7 @@ TIMEOUT (and which queries time out does depend on the machine's speed).
 
 from __future__ import annotations
 
+import ctypes
 import enum
 import hashlib
 import math
@@ -51,6 +52,7 @@ import ompl.util as ou
 from scipy import ndimage, sparse
 from scipy.sparse import csgraph
 
+from lstm_planner_core import native
 from lstm_planner_core.collision import points_blocked, polyline_blocked
 from lstm_planner_core.occupancy_map import BlockingConfig, OccupancyMap
 
@@ -179,15 +181,17 @@ def _require(condition: bool, message: str) -> None:
 
 
 class CellWalkChecker:
-    """Pure-Python segment and point checks against a blocked mask, for OMPL's callbacks.
+    """Segment and point checks against a blocked mask: one at a time in pure Python (OMPL's
+    callbacks), in batches through ``native/cell_walk.c`` (the same verdicts) where the native
+    library is available (:mod:`lstm_planner_core.native`).
 
     Conservative with respect to :func:`collision.segments_blocked`: a segment is blocked when
     any cell it touches (closed squares) or any cell within ``_CHECK_TOLERANCE_CELL`` of it is
     blocked or outside the grid. It walks the cells the segment crosses (Amanatides-Woo) and,
     at every crossing that passes within the tolerance of a grid corner, checks the four cells
     around that corner. A segment whose midpoint has more clearance than its half length is
-    accepted in O(1) from a precomputed clearance table. Everything is on flat Python lists
-    (no numpy per call: the callbacks are called thousands of times per query).
+    accepted in O(1) from a precomputed clearance table. The one-at-a-time checks work on flat
+    Python lists (no numpy per call: the callbacks are called thousands of times per query).
     """
 
     def __init__(self, blocked: np.ndarray, resolution_m: float,
@@ -213,6 +217,31 @@ class CellWalkChecker:
         centre_dist = ndimage.distance_transform_edt(~padded)
         self._clear_table = np.maximum(centre_dist - math.sqrt(2.0) - 1e-6, 0.0)
         self.clear = self._clear_table.ravel().tolist()
+        self._native = _NativeGrid.create(padded, corner, self._clear_table, rows, cols)
+
+    def segments_blocked_batch(self, starts: np.ndarray, ends: np.ndarray) -> np.ndarray:
+        """Bool ``[N]``: :meth:`segment_blocked` of each finite segment ``[N, 2] -> [N, 2]``
+        (cell coords): one native call where the native library is available; else the
+        vectorised clearance test frees what it can and Python walks the rest."""
+        a = np.ascontiguousarray(starts, dtype=np.float64).reshape(-1, 2)
+        b = np.ascontiguousarray(ends, dtype=np.float64).reshape(-1, 2)
+        if self._native is not None:
+            return self._native.segments_blocked(a, b)
+        hit = np.zeros(a.shape[0], dtype=bool)
+        unsure = np.flatnonzero(~self.segments_clearly_free(a, b))
+        hit[unsure] = [self.segment_blocked(*p, *q)
+                       for p, q in zip(a[unsure].tolist(), b[unsure].tolist())]
+        return hit
+
+    def points_blocked_batch(self, points: np.ndarray) -> np.ndarray:
+        """Bool ``[N]``: :meth:`point_blocked` of each point ``[N, 2]`` (cell coords)."""
+        p = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 2)
+        if self._native is not None:
+            return self._native.points_blocked(p)
+        hit = np.zeros(p.shape[0], dtype=bool)
+        unsure = np.flatnonzero(~self.segments_clearly_free(p, p))  # a point: length 0
+        hit[unsure] = [self.point_blocked(x, y) for x, y in p[unsure].tolist()]
+        return hit
 
     def segments_clearly_free(self, starts: np.ndarray, ends: np.ndarray) -> np.ndarray:
         """Bool ``[N]``: the O(1) test of :meth:`segment_blocked`, vectorised over segments
@@ -305,6 +334,49 @@ class CellWalkChecker:
                 t_y += t_dy
             if cell[(iy + 1) * stride + ix + 1]:
                 return True
+
+
+class _NativeGrid:
+    """The tables of a :class:`CellWalkChecker` for ``native/cell_walk.c`` (same verdicts)."""
+
+    class Grid(ctypes.Structure):
+        _fields_ = [("cols", ctypes.c_int64), ("rows", ctypes.c_int64),
+                    ("stride", ctypes.c_int64), ("corner_stride", ctypes.c_int64),
+                    ("tol", ctypes.c_double), ("cell", ctypes.c_void_p),
+                    ("corner", ctypes.c_void_p), ("clear", ctypes.c_void_p)]
+
+    def __init__(self, lib: ctypes.CDLL, padded: np.ndarray, corner: np.ndarray,
+                 clear: np.ndarray, rows: int, cols: int) -> None:
+        self._lib = lib
+        # Kept as attributes: the structure holds raw pointers into them.
+        self._cell = np.ascontiguousarray(padded, dtype=np.uint8)
+        self._corner = np.ascontiguousarray(corner, dtype=np.uint8)
+        self._clear = np.ascontiguousarray(clear, dtype=np.float64)
+        self._grid = self.Grid(cols, rows, cols + 2, cols + 1, _CHECK_TOLERANCE_CELL,
+                               self._cell.ctypes.data, self._corner.ctypes.data,
+                               self._clear.ctypes.data)
+        self._address = ctypes.addressof(self._grid)
+
+    @classmethod
+    def create(cls, padded: np.ndarray, corner: np.ndarray, clear: np.ndarray, rows: int,
+               cols: int) -> "_NativeGrid | None":
+        """The native grid, or None where the native library is unavailable."""
+        try:
+            lib = native.library()
+        except native.NativeUnavailable:
+            return None
+        return cls(lib, padded, corner, clear, rows, cols)
+
+    def segments_blocked(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        out = np.empty(a.shape[0], dtype=np.uint8)
+        self._lib.lp_segments_blocked(self._address, a.shape[0], a.ctypes.data, b.ctypes.data,
+                                      out.ctypes.data)
+        return out.view(bool)
+
+    def points_blocked(self, p: np.ndarray) -> np.ndarray:
+        out = np.empty(p.shape[0], dtype=np.uint8)
+        self._lib.lp_points_blocked(self._address, p.shape[0], p.ctypes.data, out.ctypes.data)
+        return out.view(bool)
 
 
 class _PythonMotionValidator(ob.MotionValidator):

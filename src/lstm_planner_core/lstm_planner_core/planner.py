@@ -177,21 +177,18 @@ class MapContext:
     def points_blocked(self, points_m: np.ndarray) -> np.ndarray:
         """Bool ``[N]``: the exact closed-square verdict on world points ``[N, 2]``.
 
-        Tiers with the verdict of :func:`collision.points_blocked`: the clearance table frees
-        (vectorised) the points away from obstacles, the conservative checker clears most
-        others in microseconds, the exact check decides the rest.
+        Tiers with the verdict of :func:`collision.points_blocked`: the conservative checker
+        (:meth:`CellWalkChecker.points_blocked_batch`) clears most points in microseconds, the
+        exact check decides the ones it flags.
         """
         cells = self.occupancy.world_to_cell(np.asarray(points_m, dtype=np.float64))
         fast = self._fast_checker()
         if fast is None or not np.isfinite(cells).all():
             return points_blocked(self.blocked, cells)
-        hit = np.zeros(cells.shape[0], dtype=bool)
-        unsure = np.flatnonzero(~fast.segments_clearly_free(cells, cells))  # a point: length 0
-        if unsure.size:
-            hit[unsure] = [fast.point_blocked(x, y) for x, y in cells[unsure].tolist()]
-            flagged = unsure[hit[unsure]]
-            if flagged.size:
-                hit[flagged] = points_blocked(self.blocked, cells[flagged])
+        hit = fast.points_blocked_batch(cells)
+        flagged = np.flatnonzero(hit)
+        if flagged.size:
+            hit[flagged] = points_blocked(self.blocked, cells[flagged])
         return hit
 
     def segments_blocked(self, path_m: np.ndarray) -> np.ndarray:
@@ -203,10 +200,9 @@ class MapContext:
         """The exact closed-square verdict on every segment of each path ``[T_i, 2]``
         (T_i >= 2): bool ``[T_i - 1]`` per path.
 
-        Tiers with the verdict of :func:`collision.polyline_blocked`: a clearance test,
-        vectorised over all paths at once, frees the segments far from every obstacle for
-        their length; the conservative cell walk clears most others (free under the exact
-        rule too); the exact check decides the segments it flags.
+        Tiers with the verdict of :func:`collision.polyline_blocked`: the conservative checker
+        (:meth:`CellWalkChecker.segments_blocked_batch`, free under the exact rule too) clears
+        most segments, all paths in one call; the exact check decides the segments it flags.
         """
         cells = [self.occupancy.world_to_cell(np.asarray(p, dtype=np.float64)) for p in paths_m]
         fast = self._fast_checker()
@@ -215,17 +211,14 @@ class MapContext:
         starts = np.concatenate([c[:-1] for c in cells])
         ends = np.concatenate([c[1:] for c in cells])
         splits = np.cumsum([c.shape[0] - 1 for c in cells])[:-1]
-        finite = np.isfinite(starts).all(axis=1) & np.isfinite(ends).all(axis=1)
         if fast is None:
             return np.split(segments_blocked(self.blocked, starts, ends), splits)
-        hit = ~finite
-        unsure = np.flatnonzero(finite & ~fast.segments_clearly_free(starts, ends))
-        if unsure.size:
-            a, b = starts[unsure].tolist(), ends[unsure].tolist()
-            hit[unsure] = [fast.segment_blocked(*p, *q) for p, q in zip(a, b)]
-            flagged = unsure[hit[unsure]]
-            if flagged.size:
-                hit[flagged] = segments_blocked(self.blocked, starts[flagged], ends[flagged])
+        finite = np.flatnonzero(np.isfinite(starts).all(axis=1) & np.isfinite(ends).all(axis=1))
+        hit = np.ones(starts.shape[0], dtype=bool)
+        hit[finite] = fast.segments_blocked_batch(starts[finite], ends[finite])
+        flagged = finite[hit[finite]]
+        if flagged.size:
+            hit[flagged] = segments_blocked(self.blocked, starts[flagged], ends[flagged])
         return np.split(hit, splits)
 
     def shortcut(self, path_m: np.ndarray) -> np.ndarray:

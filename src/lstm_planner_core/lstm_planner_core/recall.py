@@ -1,22 +1,26 @@
 """Path recall (section 3.4): from the start, recall nodes until one is within a threshold of
 the goal (or a step limit), then join the goal.
 
-One numpy engine serves single queries and batches alike (a batch is one forward pass per step
-over all its queries), so a batch gives the same paths as the queries one by one. The engine
-runs the trained :class:`~lstm_planner_core.networks.PathLSTM` with its weights copied to
-numpy (float32 by default), in inference only: no dropout, no gradients, no randomness, so the
-same inputs give the same path, bit for bit.
+One engine serves single queries and batches alike (a batch is one forward pass per step over
+all its queries), so a batch gives the same paths as the queries one by one. The engine runs
+the trained :class:`~lstm_planner_core.networks.PathLSTM` with its weights copied to numpy
+(float32 by default), in inference only: no dropout, no gradients, no randomness, so the same
+inputs give the same path, bit for bit. Two implementations of the step loop: numpy (the
+reference, and float64) and a compiled C kernel (:mod:`lstm_planner_core.native_recall`,
+float32, the default where a C compiler is found: ``RecallConfig.engine``).
 
 Speed: the code branch of the network has no recurrence, so its contribution to the first LSTM
 layer's gates (plus all constant biases) is computed once per map (:class:`MapContext`); the
 goal's contribution to the path branch once per query. What is left per step is one fused
-matrix product per LSTM layer and a dozen in-place element-wise ops. Measured on the quiet
-2-core dev machine, paper-size network (2 x 120), one thread: ~31 us per step (~10 us of it the
-two matrix-vector products, the rest numpy's per-call overhead), 0.34 ms for the shipped
-12-node model's 11 steps, ~1.4 ms per map context; ~68 us per query in batches of 1000. For a
-process that recalls single queries, run torch with one thread and preferably
-``OPENBLAS_NUM_THREADS=1`` (threaded BLAS only contends on such tiny products; the CAE encode
-took ~100 ms with 2 torch threads on a loaded machine vs ~1 ms).
+matrix product per LSTM layer and a dozen element-wise ops. Measured on the 2-core dev
+machine, paper-size network (2 x 120), one thread: numpy ~31 us per step (~10 us of it the two
+matrix-vector products, the rest numpy's per-call overhead), 0.34 ms for the shipped 12-node
+model's 11 steps, ~68 us per query in batches of 1000; the C kernel ~8 us per step (it streams
+the 0.9 MB of weights from cache once per step, for up to 8 queries at a time), ~0.1 ms for
+11 steps, ~55 us per query in batches. ~1.4 ms per map context. For a process that recalls
+single queries, run torch with one thread and preferably ``OPENBLAS_NUM_THREADS=1`` (threaded
+BLAS only contends on such tiny products; the CAE encode took ~100 ms with 2 torch threads on
+a loaded machine vs ~1 ms).
 
 Everything here is in the network frame (normalised ``[-1, 1]^2``, see
 :mod:`lstm_planner_core.frames`): points are float64 ``[..., 2]``, images float32
@@ -26,6 +30,7 @@ frame transform for callers that hold world maps and points.
 
 from __future__ import annotations
 
+import logging
 from dataclasses import dataclass
 
 import numpy as np
@@ -33,10 +38,13 @@ import torch
 
 from lstm_planner_core.checkpoint import PathModel
 from lstm_planner_core.frames import NetworkFrame
+from lstm_planner_core.native_recall import NativeEngine, NativeUnavailable
 from lstm_planner_core.networks import PathLSTM
 from lstm_planner_core.occupancy_map import BlockingConfig, OccupancyMap
 
 _DTYPES = {"float32": np.float32, "float64": np.float64}
+_ENGINES = ("auto", "numpy", "native")
+LOG = logging.getLogger(__name__)
 
 
 class RecallError(ValueError):
@@ -56,12 +64,16 @@ class RecallConfig:
             or replace it by the goal (False).
         dtype: ``float32`` (default: the training precision, and half the memory traffic of
             float64, which dominates single-query latency) or ``float64``.
+        engine: ``auto`` (default: the compiled kernel of :mod:`native_recall` where a C
+            compiler is found and ``dtype`` is float32, else numpy), ``numpy`` (the reference)
+            or ``native`` (the compiled kernel, or :class:`RecallError`).
     """
 
     goal_threshold: float = 0.05
     max_steps: int = 40
     keep_final_node: bool = True
     dtype: str = "float32"
+    engine: str = "auto"
 
     def __post_init__(self) -> None:
         if not np.isfinite(self.goal_threshold) or self.goal_threshold <= 0:
@@ -70,6 +82,8 @@ class RecallConfig:
             raise RecallError(f"max_steps must be >= 1, got {self.max_steps}")
         if self.dtype not in _DTYPES:
             raise RecallError(f"dtype must be one of {sorted(_DTYPES)}, got {self.dtype!r}")
+        if self.engine not in _ENGINES:
+            raise RecallError(f"engine must be one of {list(_ENGINES)}, got {self.engine!r}")
 
 
 @dataclass(frozen=True, eq=False)
@@ -164,6 +178,7 @@ class _Engine:
         cfg = lstm.config
         self.dtype = dtype
         self.residual = cfg.output_mode == "residual"
+        self.act_name = cfg.branch_activation
         self.act = _act(cfg.branch_activation)
         self.hidden = cfg.hidden_size
         self.code_hidden = cfg.code_hidden
@@ -316,6 +331,20 @@ class _Engine:
         return nodes, steps, reached
 
 
+def _make_engine(lstm: PathLSTM, config: RecallConfig) -> "_Engine | NativeEngine":
+    """The engine ``config.engine`` asks for (``auto``: native where it builds)."""
+    engine = _Engine(lstm, _DTYPES[config.dtype])
+    if config.engine == "numpy":
+        return engine
+    try:
+        return NativeEngine(engine)
+    except NativeUnavailable as exc:
+        if config.engine == "native":
+            raise RecallError(f"the native recall engine is unavailable: {exc}") from exc
+        LOG.info("native recall unavailable (%s); using numpy", exc)
+        return engine
+
+
 def _points(arr: np.ndarray, name: str) -> np.ndarray:
     out = np.asarray(arr, dtype=np.float64)
     if out.ndim == 1:
@@ -340,7 +369,12 @@ class Recaller:
     def __init__(self, model: PathModel, config: RecallConfig = RecallConfig()) -> None:
         self.model = model
         self.config = config
-        self._engine = _Engine(model.lstm, _DTYPES[config.dtype])
+        self._engine = _make_engine(model.lstm, config)
+
+    @property
+    def engine(self) -> str:
+        """The engine in use: ``numpy`` or ``native``."""
+        return "numpy" if isinstance(self._engine, _Engine) else "native"
 
     def encode(self, images: np.ndarray) -> np.ndarray:
         """Codes float32 ``[M, 108]`` of images float32 ``[M, 100, 100]`` (or one image)."""

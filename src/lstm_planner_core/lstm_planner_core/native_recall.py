@@ -1,0 +1,129 @@
+"""The recall loop compiled to native code: ``native/recall_kernel.c`` (see :mod:`native`).
+
+The numpy engine of :mod:`lstm_planner_core.recall` spends about two thirds of a single query's
+recall in numpy's per-call overhead (a dozen small array operations per step). This engine
+runs the same step loop, on the same prepared weights, in one C call per batch. It is an
+accelerator only: the numpy engine stays the reference (tests compare the two), and
+``RecallConfig(engine="auto")`` falls back to it where no C compiler is found.
+
+Determinism: the kernel computes each query with the same float operations whatever the
+batch (see the C file), so batched and single recall give identical paths, and the same query
+gives the same path on every run. Its tanh is a rational approximation (absolute error 4e-7),
+so its paths differ from the numpy engine's by float32 rounding (~1e-6 network units).
+"""
+
+from __future__ import annotations
+
+import ctypes
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from lstm_planner_core.native import F32P, NativeUnavailable, library
+
+if TYPE_CHECKING:
+    from lstm_planner_core.recall import RecallConfig, _Engine
+
+_MAX_LAYERS = 8   # MAX_LAYERS in the C file
+_CHUNK = 16       # CHUNK in the C file: gate widths are padded to a multiple of it
+_ACTS = {"tanh": 0, "relu": 1, "sigmoid": 2, "linear": 3}
+
+
+class Net(ctypes.Structure):
+    """The C kernel's ``Net``: sizes and pointers to the prepared weights."""
+
+    _fields_ = [("hidden", ctypes.c_int32), ("path_hidden", ctypes.c_int32),
+                ("layers", ctypes.c_int32), ("hypotheses", ctypes.c_int32),
+                ("residual", ctypes.c_int32), ("act", ctypes.c_int32),
+                ("gate_stride", ctypes.c_int32), ("head_width", ctypes.c_int32),
+                ("path_prev_t", F32P), ("path_goal_t", F32P), ("path_b", F32P),
+                ("fused_t", F32P * _MAX_LAYERS), ("bias", F32P * _MAX_LAYERS),
+                ("head_t", F32P), ("head_b", F32P)]
+
+
+def _f32_ptr(a: np.ndarray | None):
+    return None if a is None else a.ctypes.data_as(F32P)
+
+
+class NativeEngine:
+    """The recall loop of a numpy :class:`~lstm_planner_core.recall._Engine` in C.
+
+    Takes the numpy engine's prepared float32 weights (one preparation for both engines) and
+    offers the same :meth:`gate_const` and :meth:`run`.
+
+    Raises:
+        NativeUnavailable: the kernel cannot be built here, or the network is not one it
+            runs (float64 weights, more than 8 layers).
+    """
+
+    def __init__(self, engine: "_Engine") -> None:
+        if engine.dtype != np.float32:
+            raise NativeUnavailable("the native kernel runs float32 only")
+        if len(engine.fused_t) > _MAX_LAYERS:
+            raise NativeUnavailable(f"the native kernel runs at most {_MAX_LAYERS} layers")
+        act = _ACTS.get(engine.act_name)
+        if act is None:
+            raise NativeUnavailable(f"unknown branch activation {engine.act_name!r}")
+        self._lib = library()
+        self._engine = engine
+        h = engine.hidden
+        self._stride = -(-4 * h // _CHUNK) * _CHUNK
+        pad = self._stride - 4 * h
+
+        def f32(a: np.ndarray | None, cols_pad: int = 0) -> np.ndarray | None:
+            if a is None:
+                return None
+            a = np.asarray(a, dtype=np.float32)
+            if cols_pad:
+                a = np.pad(a, [(0, 0)] * (a.ndim - 1) + [(0, cols_pad)])
+            return np.ascontiguousarray(a)
+
+        # Kept as attributes: the structure holds raw pointers into them.
+        self._arrays = {
+            "path_prev_t": f32(engine.path_prev_t), "path_goal_t": f32(engine.path_goal_t),
+            "path_b": f32(engine.path_b), "head_t": f32(engine.head_t),
+            "head_b": f32(engine.head_b)}
+        # [in, stride] -> [stride / CHUNK, in, CHUNK]: each chunk's column strip contiguous.
+        self._fused = [np.ascontiguousarray(
+            f32(w, pad).reshape(w.shape[0], -1, _CHUNK).transpose(1, 0, 2))
+            for w in engine.fused_t]
+        self._bias = [f32(b, pad) for b in engine.bias]
+        net = Net(hidden=h, path_hidden=engine.path_hidden, layers=len(self._fused),
+                  hypotheses=engine.hypotheses, residual=int(engine.residual), act=act,
+                  gate_stride=self._stride, head_width=engine.head_t.shape[1])
+        for name in ("path_prev_t", "path_goal_t", "path_b", "head_t", "head_b"):
+            setattr(net, name, _f32_ptr(self._arrays[name]))
+        for i, (w, b) in enumerate(zip(self._fused, self._bias)):
+            net.fused_t[i], net.bias[i] = _f32_ptr(w), _f32_ptr(b)
+        self._net = net
+        self._net_address = ctypes.addressof(net)
+        self.dtype = np.float32
+
+    def gate_const(self, codes: np.ndarray) -> np.ndarray:
+        """``[M, 4H]`` constant first-layer gate input of codes ``[M, 108]``."""
+        return self._engine.gate_const(codes)
+
+    def run(self, gate_const: np.ndarray, starts: np.ndarray, goals: np.ndarray,
+            config: "RecallConfig") -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """As :meth:`lstm_planner_core.recall._Engine.run`."""
+        b = starts.shape[0]
+        gc = np.asarray(gate_const, dtype=np.float32)
+        if gc.shape[1] != self._stride:
+            gc = np.pad(gc, [(0, 0), (0, self._stride - gc.shape[1])])
+        gc = np.ascontiguousarray(gc)
+        s = np.ascontiguousarray(starts, dtype=np.float32)
+        g = np.ascontiguousarray(goals, dtype=np.float32)
+        d0 = np.asarray(starts, dtype=np.float64) - goals
+        active = np.ascontiguousarray((d0 * d0).sum(axis=1) > config.goal_threshold ** 2,
+                                      dtype=np.uint8)
+        nodes = np.empty((b, config.max_steps, 2), dtype=np.float64)
+        steps = np.empty(b, dtype=np.int64)
+        reached = np.empty(b, dtype=np.uint8)
+        rc = self._lib.lp_recall(
+            self._net_address, b, gc.ctypes.data, self._stride if gc.shape[0] > 1 else 0,
+            s.ctypes.data, g.ctypes.data, active.ctypes.data, config.max_steps,
+            config.goal_threshold ** 2, nodes.ctypes.data, steps.ctypes.data,
+            reached.ctypes.data)
+        if rc != 0:
+            raise MemoryError(f"native recall failed (code {rc})")
+        return nodes, steps, reached.astype(bool)
