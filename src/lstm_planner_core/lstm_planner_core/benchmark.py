@@ -10,7 +10,8 @@ Methods (all on the same maps and the same start/goal queries):
 Measured per method: success (a path that passes the exact collision check; every method's
 paths are re-checked here), single-query latency p50/p95 (wall time of one ``plan`` call),
 throughput (queries/s: the learned planner batched over all queries of a map in one
-``plan_batch``; the OMPL planners one query after another, as they cannot batch), path length
+``plan_batch``, the best of 3 such calls (the same work each time, deterministic); the OMPL
+planners one query after another, as they cannot batch, the sum of their times), path length
 relative to the grid-shortest path (8-connected Dijkstra on free cells + string pulling with
 the exact check, clearance 0: an upper bound within a few percent of the true shortest), and the
 spread of path length over repeats of one query (the learned planner is deterministic; the OMPL
@@ -53,6 +54,7 @@ _OMPL_STATUS = ("Unknown status", "Invalid start", "Invalid goal", "Unrecognized
                 "Timeout", "Approximate solution", "Exact solution", "Crash", "Abort",
                 "Infeasible")
 _EXACT, _TIMEOUT_STATUS, _UNKNOWN = 6, 4, 0
+_BATCH_REPEATS = 3
 
 
 @dataclass(frozen=True)
@@ -207,12 +209,17 @@ def run_benchmark(planner: LearnedPlanner, maps: list[tuple[str, OccupancyMap]],
         ref = [shortest.plan(s, g, seed=0) for s, g in zip(starts, goals)]
         ref_len = [_length(r.path_m) if r.ok else math.nan for r in ref]
         planner.map_context(occ)  # per-map set-up is not part of any query's latency
-        # Batched: all queries of the map in one call (one network pass).
+        # Batched: all queries of the map in one call (one network pass); the best of
+        # _BATCH_REPEATS calls, as timeit does (one call is only a few ms: a single
+        # measurement mostly measures whatever else the machine did in those ms).
         for method, repair in ((NETWORK_ONLY, False), (GUARANTEE, True)):
             planner.plan_batch(occ, starts[:1], goals[:1], allow_repair=repair)  # warm
-            t0 = time.perf_counter()
-            planner.plan_batch(occ, starts, goals, allow_repair=repair)
-            batch_time[method] += time.perf_counter() - t0
+            best = math.inf
+            for _ in range(_BATCH_REPEATS):
+                t0 = time.perf_counter()
+                planner.plan_batch(occ, starts, goals, allow_repair=repair)
+                best = min(best, time.perf_counter() - t0)
+            batch_time[method] += best
         batch_count += len(starts)
         # One method at a time over all queries of the map (as OMPL's benchmark does), so that
         # no method pays for the cache another one just evicted.
