@@ -45,14 +45,14 @@ def test_native_recall_matches_numpy_and_torch(config):
     ref = Recaller(model, dataclasses.replace(recall, engine="numpy"))
     fast = Recaller(model, dataclasses.replace(recall, engine="native"))
     assert (ref.engine, fast.engine) == ("numpy", "native")
-    image, starts, goals = _queries(13, seed=1)    # 13: a full block of 8 and a partial one
+    image, starts, goals = _queries(21, seed=1)    # 21: a full block of 16 and a partial one
     ctx = ref.context(image)
     a = ref.recall_batch(starts, goals, contexts=ctx)
     b = fast.recall_batch(starts, goals, contexts=ctx)
     np.testing.assert_array_equal(a.lengths, b.lengths)
     np.testing.assert_allclose(b.paths, a.paths, atol=2e-5, rtol=0)
     with torch.no_grad():
-        code = model.cae.encode(torch.from_numpy(image)).expand(13, -1)
+        code = model.cae.encode(torch.from_numpy(image)).expand(21, -1)
         torch_nodes = model.lstm.rollout(code, torch.tensor(starts, dtype=torch.float32),
                                          torch.tensor(goals, dtype=torch.float32), 10).numpy()
     np.testing.assert_allclose(b.paths[:, 1:11], torch_nodes, atol=2e-5)

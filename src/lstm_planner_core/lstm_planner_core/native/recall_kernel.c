@@ -17,7 +17,7 @@
 #include <string.h>
 
 #define MAX_LAYERS 8
-#define ROWS 8       /* queries per block: they share each weight load */
+#define ROWS 16      /* queries per block: they share each weight load */
 #define CHUNK 16     /* gate outputs per accumulator chunk; gate widths are padded to it */
 
 enum { ACT_TANH = 0, ACT_RELU = 1, ACT_SIGMOID = 2, ACT_LINEAR = 3 };
@@ -78,8 +78,8 @@ static void tanh_inplace(float *v, int n)
 typedef float chunk_t __attribute__((vector_size(CHUNK * sizeof(float))));
 
 static inline __attribute__((always_inline)) void
-matvec_tile(const float *restrict w, int n_in, int stride, const float *restrict x,
-            int x_stride, const float *restrict init, int init_stride, float *restrict out,
+matvec_tile(const float *restrict w, int n_in, int stride, const float *restrict xt,
+            const float *restrict init, int init_stride, float *restrict out,
             int out_stride, int jc, const int nr, const int nc)
 {
     chunk_t acc[ROWS][8];
@@ -92,7 +92,7 @@ matvec_tile(const float *restrict w, int n_in, int stride, const float *restrict
             chunk_t wc;
             memcpy(&wc, w0 + ((size_t)c * n_in + k) * CHUNK, sizeof wc);
             for (int r = 0; r < nr; ++r)
-                acc[r][c] += wc * x[r * x_stride + k];
+                acc[r][c] += wc * xt[k * ROWS + r];
         }
     }
     for (int r = 0; r < nr; ++r)
@@ -101,32 +101,36 @@ matvec_tile(const float *restrict w, int n_in, int stride, const float *restrict
 }
 
 static inline __attribute__((always_inline)) void
-block_matvec_rows(const float *restrict w, int n_in, int stride, const float *restrict x,
-                  int x_stride, const float *restrict init, int init_stride,
-                  float *restrict out, int out_stride, const int nr, const int nc)
+block_matvec_rows(const float *restrict w, int n_in, int stride, const float *restrict xt,
+                  const float *restrict init, int init_stride, float *restrict out,
+                  int out_stride, const int nr, const int nc)
 {
     int jc = 0;
     for (; jc + nc * CHUNK <= stride; jc += nc * CHUNK)
-        matvec_tile(w, n_in, stride, x, x_stride, init, init_stride, out, out_stride, jc, nr,
-                    nc);
+        matvec_tile(w, n_in, stride, xt, init, init_stride, out, out_stride, jc, nr, nc);
     for (; jc < stride; jc += CHUNK)
-        matvec_tile(w, n_in, stride, x, x_stride, init, init_stride, out, out_stride, jc, nr,
-                    1);
+        matvec_tile(w, n_in, stride, xt, init, init_stride, out, out_stride, jc, nr, 1);
 }
 
 #define MATVEC_CASE(n, c) \
     case n: \
-        block_matvec_rows(w, n_in, stride, x, x_stride, init, init_stride, out, out_stride, \
-                          n, c); \
+        block_matvec_rows(w, n_in, stride, xt, init, init_stride, out, out_stride, n, c); \
         break;
 
+/* xt: scratch [n_in][ROWS], x transposed (one base pointer for all rows' inputs). */
 static void block_matvec(const float *restrict w, int n_in, int stride,
                          const float *restrict x, int x_stride, const float *restrict init,
-                         int init_stride, float *restrict out, int out_stride, int nr)
+                         int init_stride, float *restrict out, int out_stride, int nr,
+                         float *restrict xt)
 {
+    for (int r = 0; r < nr; ++r)
+        for (int k = 0; k < n_in; ++k)
+            xt[k * ROWS + r] = x[r * x_stride + k];
     switch (nr) {
         MATVEC_CASE(1, 6) MATVEC_CASE(2, 3) MATVEC_CASE(3, 2) MATVEC_CASE(4, 2)
         MATVEC_CASE(5, 1) MATVEC_CASE(6, 1) MATVEC_CASE(7, 1) MATVEC_CASE(8, 1)
+        MATVEC_CASE(9, 1) MATVEC_CASE(10, 1) MATVEC_CASE(11, 1) MATVEC_CASE(12, 1)
+        MATVEC_CASE(13, 1) MATVEC_CASE(14, 1) MATVEC_CASE(15, 1) MATVEC_CASE(16, 1)
     default:
         break;
     }
@@ -170,7 +174,7 @@ int lp_recall(const Net *net, int64_t batch, const float *gate_const, int64_t gc
     const int in0 = hp + h, in_n = 2 * h;       /* per-row input buffer widths */
     const int buf_w = in0 > in_n ? in0 : in_n;
     float *mem = malloc(sizeof(float) * (size_t)ROWS *
-                        ((size_t)layers * (buf_w + h) + 2 * (size_t)gs + hp + hw + 8));
+                        ((size_t)layers * (buf_w + h) + 2 * (size_t)gs + buf_w + hp + hw + 8));
     if (!mem)
         return -1;
     float *bufs = mem;                                     /* [layers][ROWS][buf_w] */
@@ -181,6 +185,7 @@ int lp_recall(const Net *net, int64_t batch, const float *gate_const, int64_t gc
     float *prev = head + (size_t)ROWS * hw;                /* [ROWS][2] */
     float *goal = prev + 2 * ROWS;                         /* [ROWS][2] */
     float *gc = goal + 2 * ROWS;                           /* [ROWS][gs] */
+    float *xt = gc + (size_t)ROWS * gs;                    /* [buf_w][ROWS] */
 
     for (int64_t i = 0; i < batch * max_steps * 2; ++i)
         nodes[i] = NAN;
@@ -226,10 +231,10 @@ int lp_recall(const Net *net, int64_t batch, const float *gate_const, int64_t gc
                 float *c = cells + (size_t)l * ROWS * h;
                 const int n_in = (l == 0 ? hp : h) + h;
                 if (l == 0)
-                    block_matvec(net->fused_t[0], n_in, gs, buf, buf_w, gc, gs, gates, gs, nr);
+                    block_matvec(net->fused_t[0], n_in, gs, buf, buf_w, gc, gs, gates, gs, nr, xt);
                 else
                     block_matvec(net->fused_t[l], n_in, gs, buf, buf_w, net->bias[l], 0,
-                                 gates, gs, nr);
+                                 gates, gs, nr, xt);
                 for (int r = 0; r < nr; ++r) {
                     float *g = gates + (size_t)r * gs;
                     float *cr = c + (size_t)r * h;
