@@ -345,7 +345,8 @@ class NetworkProposer:
         frame = context.frame
         batch = recaller.recall_batch(frame.world_to_net(starts_m), frame.world_to_net(goals_m),
                                       contexts=recall_context)
-        return [frame.net_to_world(p) for p in batch.as_list()]
+        world = frame.net_to_world(batch.paths)      # one transform for the padded batch
+        return [world[i, :n] for i, n in enumerate(batch.lengths.tolist())]
 
 
 def _torch_device(device: str) -> str:
@@ -547,12 +548,13 @@ class LearnedPlanner:
     def _validate(context: MapContext, starts: list[Any], goals: list[Any]) -> list[_Query]:
         """Validate every query: points first, one by one; then map bounds and obstacles, for
         all well-formed queries at once."""
-        queries = [LearnedPlanner._parse(s, g) for s, g in zip(starts, goals)]
+        queries = LearnedPlanner._parse_many(starts, goals)
         ok = [i for i, q in enumerate(queries) if q.rejection is None]
         if not ok:
             return queries
         occ = context.occupancy
-        points = np.stack([np.stack([queries[i].start_m, queries[i].goal_m]) for i in ok])
+        points = np.stack([np.array([queries[i].start_m for i in ok]),
+                           np.array([queries[i].goal_m for i in ok])], axis=1)
         inside = occ.contains(points.reshape(-1, 2)).reshape(-1, 2)
         hit = np.ones_like(inside)
         hit[inside] = context.points_blocked(points[inside])
@@ -574,6 +576,23 @@ class LearnedPlanner:
                 queries[i] = _Query(None, None, PlanResult(
                     PlanStatus.GOAL_OCCUPIED, message=f"goal {goal_m.tolist()} is in an obstacle"))
         return queries
+
+    @staticmethod
+    def _parse_many(starts: list[Any], goals: list[Any]) -> list[_Query]:
+        """:meth:`_parse` of every query; well-formed ``[N, 2]`` input in one step."""
+        try:
+            s_arr = np.array(starts, dtype=np.float64)
+            g_arr = np.array(goals, dtype=np.float64)
+        except (TypeError, ValueError):
+            s_arr = g_arr = None
+        n = len(starts)
+        if s_arr is None or s_arr.shape != (n, 2) or g_arr.shape != (n, 2):
+            return [LearnedPlanner._parse(s, g) for s, g in zip(starts, goals)]
+        finite = (np.isfinite(s_arr).all(axis=1) & np.isfinite(g_arr).all(axis=1)).tolist()
+        # Rows of the fresh copies: each query owns its points.
+        return [_Query(s_arr[i], g_arr[i]) if finite[i] else LearnedPlanner._parse(starts[i],
+                                                                                   goals[i])
+                for i in range(n)]
 
     @staticmethod
     def _parse(start: Any, goal: Any) -> _Query:
@@ -683,12 +702,15 @@ def _pin_endpoints(path: Any, start_m: np.ndarray, goal_m: np.ndarray) -> np.nda
         nodes = np.full((1, 2), np.nan)
     if nodes.shape[0] == 0:
         nodes = np.full((1, 2), np.nan)
-    tol = 1e-9
-    if np.all(np.abs(nodes[0] - start_m) <= tol):
+
+    def near(a: list[float], b: list[float]) -> bool:   # NaN is never near
+        return abs(a[0] - b[0]) <= 1e-9 and abs(a[1] - b[1]) <= 1e-9
+
+    if near(nodes[0].tolist(), start_m.tolist()):
         nodes[0] = start_m
     else:
         nodes = np.concatenate([start_m[None], nodes], axis=0)
-    if nodes.shape[0] >= 2 and np.all(np.abs(nodes[-1] - goal_m) <= tol):
+    if nodes.shape[0] >= 2 and near(nodes[-1].tolist(), goal_m.tolist()):
         nodes[-1] = goal_m
     else:
         nodes = np.concatenate([nodes, goal_m[None]], axis=0)
