@@ -135,3 +135,18 @@ def test_the_build_is_cached_by_content(tmp_path):
     mtime = first.stat().st_mtime_ns
     assert native.build(tmp_path) == first and first.stat().st_mtime_ns == mtime
     assert [p.name for p in tmp_path.iterdir()] == [first.name]     # no leftovers
+
+
+def test_threads_split_the_batch_without_changing_a_path():
+    model = random_model(TINY_RESIDUAL, seed=2)
+    image, starts, goals = _queries(150, seed=3)
+    one = Recaller(model, RecallConfig(goal_threshold=0.2, max_steps=15, engine="native"))
+    three = Recaller(model, RecallConfig(goal_threshold=0.2, max_steps=15, engine="native",
+                                         threads=3))
+    ctx = one.context(image)
+    a, b = one.recall_batch(starts, goals, contexts=ctx), three.recall_batch(starts, goals,
+                                                                           contexts=ctx)
+    assert np.array_equal(a.lengths, b.lengths) and np.array_equal(a.steps, b.steps)
+    assert np.array_equal(np.nan_to_num(a.paths), np.nan_to_num(b.paths))
+    with pytest.raises(RecallError, match="threads"):
+        RecallConfig(threads=0)

@@ -164,7 +164,8 @@ def test_config_is_validated() -> None:
     for kwargs in ({"goal_tolerance_m": 0.0}, {"goal_tolerance_m": float("nan")},
                    {"max_recall_steps": 0}, {"max_recall_steps": 2.5},
                    {"repair_time_budget_s": 0.0}, {"fallback_time_budget_s": float("inf")},
-                   {"device": "tpu"}, {"blocking": "tight"}, {"map_cache_size": 0}):
+                   {"device": "tpu"}, {"blocking": "tight"}, {"map_cache_size": 0},
+                   {"recall_threads": 0}, {"recall_threads": True}):
         with pytest.raises(PlannerConfigError):
             PlannerConfig(**kwargs)
     assert PlannerConfig(device="cuda:1").device == "cuda:1"

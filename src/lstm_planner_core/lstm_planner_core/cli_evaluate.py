@@ -53,7 +53,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                             "joining the goal (default: it is replaced by the goal, as the "
                             "planner does; kept, it can lie past the goal)")
         p.add_argument("--threads", type=int, default=1,
-                       help="torch threads (1 is fastest for recall on a shared machine)")
+                       help="threads of the CAE (torch) and of batched recall (1 is fastest on "
+                            "a shared machine; the paths do not depend on it)")
 
     t3 = sub.add_parser("table3", help="success rate per trained map (Table 3)",
                         formatter_class=argparse.ArgumentDefaultsHelpFormatter)
@@ -119,7 +120,8 @@ def _setup(args: argparse.Namespace) -> tuple[Any, list[Any]]:
     model = load_model(args.model)
     config = model_recall_config(model, goal_threshold=args.goal_threshold,
                                  max_steps=args.max_steps,
-                                 keep_final_node=bool(args.keep_final_node))
+                                 keep_final_node=bool(args.keep_final_node),
+                                 threads=args.threads)
     samples: list[Any] = []
     if getattr(args, "data", None) is not None:
         from lstm_planner_core.dataset import load_dataset

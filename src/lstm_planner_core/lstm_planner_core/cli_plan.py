@@ -59,6 +59,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--robot-radius", type=float, default=0.0, metavar="M",
                         help="inflate obstacles by this radius (metres)")
     parser.add_argument("--device", default="cpu", help="torch device: cpu, cuda, cuda:N, auto")
+    parser.add_argument("--threads", type=int, default=1,
+                        help="CPU threads for the recall of a --queries batch (same paths)")
     parser.add_argument("--out", type=Path, metavar="FILE.jsonl",
                         help="write the JSON Lines here (default: stdout)")
     parser.add_argument("--png", type=Path, metavar="FILE.png",
@@ -76,7 +78,8 @@ def run(args: argparse.Namespace) -> int:
     occupancy = load_map(args.map)
     try:
         config = PlannerConfig(blocking=BlockingConfig(robot_radius_m=args.robot_radius),
-                               repair=not args.no_repair, device=args.device)
+                               repair=not args.no_repair, device=args.device,
+                               recall_threads=args.threads)
     except ValueError as exc:
         raise UserError(str(exc)) from exc
     model_dir = args.model if args.model is not None else default_model_dir()

@@ -15,6 +15,7 @@ so its paths differ from the numpy engine's by float32 rounding (~1e-6 network u
 from __future__ import annotations
 
 import ctypes
+from concurrent.futures import ThreadPoolExecutor
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -26,6 +27,7 @@ if TYPE_CHECKING:
 
 _MAX_LAYERS = 8   # MAX_LAYERS in the C file
 _CHUNK = 16       # CHUNK in the C file: gate widths are padded to a multiple of it
+_ROWS = 16        # ROWS in the C file: queries per block
 _ACTS = {"tanh": 0, "relu": 1, "sigmoid": 2, "linear": 3}
 
 
@@ -119,11 +121,25 @@ class NativeEngine:
         nodes = np.empty((b, config.max_steps, 2), dtype=np.float64)
         steps = np.empty(b, dtype=np.int64)
         reached = np.empty(b, dtype=np.uint8)
-        rc = self._lib.lp_recall(
-            self._net_address, b, gc.ctypes.data, self._stride if gc.shape[0] > 1 else 0,
-            s.ctypes.data, g.ctypes.data, active.ctypes.data, config.max_steps,
-            config.goal_threshold ** 2, nodes.ctypes.data, steps.ctypes.data,
-            reached.ctypes.data)
-        if rc != 0:
-            raise MemoryError(f"native recall failed (code {rc})")
+        per_row = gc.shape[0] > 1
+
+        def part(lo: int, hi: int) -> int:
+            # Row slices of C-contiguous arrays: the addresses of row lo.
+            return self._lib.lp_recall(
+                self._net_address, hi - lo, gc[lo if per_row else 0:].ctypes.data,
+                self._stride if per_row else 0, s[lo:].ctypes.data, g[lo:].ctypes.data,
+                active[lo:].ctypes.data, config.max_steps, config.goal_threshold ** 2,
+                nodes[lo:].ctypes.data, steps[lo:].ctypes.data, reached[lo:].ctypes.data)
+
+        # ctypes releases the GIL during the call, so threads run the parts in parallel. The
+        # parts are whole blocks of the kernel: each row is computed exactly as in one call.
+        parts = min(config.threads, b // (2 * _ROWS)) if b else 1
+        if parts <= 1:
+            codes = [part(0, b)]
+        else:
+            bounds = [min(b, -(-b * k // parts // _ROWS) * _ROWS) for k in range(parts + 1)]
+            with ThreadPoolExecutor(parts) as pool:
+                codes = list(pool.map(part, bounds[:-1], bounds[1:]))
+        if any(codes):
+            raise MemoryError(f"native recall failed (codes {codes})")
         return nodes, steps, reached.astype(bool)

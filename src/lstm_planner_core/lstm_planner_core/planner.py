@@ -99,6 +99,8 @@ class PlannerConfig:
         device: torch device of the network (``cpu``, ``cuda``, ``cuda:N``, or ``auto``:
             CUDA when available, else CPU).
         map_cache_size: how many maps keep their per-map work cached.
+        recall_threads: CPU threads a batch's recall is split over (the paths do not depend
+            on it; single queries always run on one).
     """
 
     goal_tolerance_m: float = 0.05
@@ -111,6 +113,7 @@ class PlannerConfig:
     shortcut_network: bool = False
     device: str = "cpu"
     map_cache_size: int = 4
+    recall_threads: int = 1
 
     def __post_init__(self) -> None:
         if not (isinstance(self.goal_tolerance_m, (int, float))
@@ -134,6 +137,10 @@ class PlannerConfig:
                 or self.map_cache_size < 1:
             raise PlannerConfigError(
                 f"map_cache_size must be an integer >= 1, got {self.map_cache_size!r}")
+        if isinstance(self.recall_threads, bool) or not isinstance(self.recall_threads, int) \
+                or self.recall_threads < 1:
+            raise PlannerConfigError(
+                f"recall_threads must be an integer >= 1, got {self.recall_threads!r}")
 
 
 @dataclass(eq=False)
@@ -330,7 +337,7 @@ class NetworkProposer:
                 # it can lie just past the goal, and the path would end with a step back.
                 recaller = Recaller(self.model, RecallConfig(
                     goal_threshold=threshold, max_steps=self.config.max_recall_steps,
-                    keep_final_node=False))
+                    keep_final_node=False, threads=self.config.recall_threads))
                 self._recallers[threshold] = recaller
             return recaller
 

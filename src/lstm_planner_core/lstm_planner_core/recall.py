@@ -67,6 +67,9 @@ class RecallConfig:
         engine: ``auto`` (default: the compiled kernel of :mod:`native_recall` where a C
             compiler is found and ``dtype`` is float32, else numpy), ``numpy`` (the reference)
             or ``native`` (the compiled kernel, or :class:`RecallError`).
+        threads: CPU threads the native engine splits a large batch over (blocks of queries
+            are independent: the paths are the same for any value). The numpy engine ignores
+            it (its BLAS has its own threads).
     """
 
     goal_threshold: float = 0.05
@@ -74,6 +77,7 @@ class RecallConfig:
     keep_final_node: bool = True
     dtype: str = "float32"
     engine: str = "auto"
+    threads: int = 1
 
     def __post_init__(self) -> None:
         if not np.isfinite(self.goal_threshold) or self.goal_threshold <= 0:
@@ -82,6 +86,9 @@ class RecallConfig:
             raise RecallError(f"max_steps must be >= 1, got {self.max_steps}")
         if self.dtype not in _DTYPES:
             raise RecallError(f"dtype must be one of {sorted(_DTYPES)}, got {self.dtype!r}")
+        if isinstance(self.threads, bool) or not isinstance(self.threads, int) \
+                or self.threads < 1:
+            raise RecallError(f"threads must be an integer >= 1, got {self.threads!r}")
         if self.engine not in _ENGINES:
             raise RecallError(f"engine must be one of {list(_ENGINES)}, got {self.engine!r}")
 
