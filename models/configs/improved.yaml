@@ -47,7 +47,8 @@ lstm:
   feedback_noise_std: 0.005       # deviation
   detach_feedback: false
   mirror_augment: true            # deviation: y = -x mirror keeps Cs and Cg in place
-  collision_weight: 1.0           # deviation: collision-aware hinge term
+  collision_weight: 5.0           # deviation: collision-aware hinge (map 1: 1 -> 3 -> 5 gave
+                                  # 99.1, 99.5, 99.6%)
   collision_margin: 0.02
   collision_samples: 8             # per segment; 12-node paths have long segments
   extra_goal_steps: 2             # deviation

@@ -1,4 +1,4 @@
-# /work/main/install/lstm_planner_core/lib/lstm_planner_core/lstm-planner train lstm --config models/configs/improved.yaml --data data/paper_v12 --cae runs/cae_improved/model.pt --out runs/paper_v12_h2b --threads 1 --no-progress
+# /work/main/install/lstm_planner_core/lib/lstm_planner_core/lstm-planner train lstm --config runs/improved_cw5.yaml --data data/paper_v12 --cae runs/cae_improved/model.pt --out runs/paper_v12_cw5 --threads 1 --no-progress
 lstm:
   model:
     code_size: 108
@@ -26,7 +26,7 @@ lstm:
   finetune_encoder: false
   encoder_learning_rate: 0.0001
   device: cpu
-  collision_weight: 1.0
+  collision_weight: 5.0
   collision_margin: 0.02
   collision_samples: 8
   score_weight: 0.01
@@ -42,6 +42,8 @@ lstm:
     max_steps: 40
     keep_final_node: false
     dtype: float32
+    engine: auto
+    threads: 1
   seed: 0
   num_threads: 1
   plot_every: 1
