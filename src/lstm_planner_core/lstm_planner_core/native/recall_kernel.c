@@ -8,8 +8,8 @@
  * batch size and the query's position in it (queries are processed in blocks of ROWS rows,
  * each row by the same code over the same index order; where the compiler contracts a
  * multiply-add into an FMA it does so in that code for every row), so a batch gives bit for
- * bit the paths of its queries one by one. tanh is a rational approximation (absolute error 4e-7) so that the
- * element-wise loops vectorise; no libm call is made per element.
+ * bit the paths of its queries one by one. tanh is a rational approximation (absolute error
+ * 4e-7) so that the element-wise loops vectorise; no libm call is made per element.
  */
 #include <math.h>
 #include <stdint.h>
@@ -252,9 +252,10 @@ int lp_recall(const Net *net, int64_t batch, const float *gate_const, int64_t gc
                                sizeof(float) * h);
                 }
             }
-            /* The head reads the last layer's hidden state (its recurrent slot). */
-            const float *last = bufs + (size_t)(layers - 1) * ROWS * buf_w + (layers == 1
-                                                                                 ? hp : h);
+            /* The head reads the last layer's hidden state (its recurrent slot, after the
+             * layer's input: hp wide for layer 0, h above). */
+            const int last_slot = layers == 1 ? hp : h;
+            const float *last = bufs + (size_t)(layers - 1) * ROWS * buf_w + last_slot;
             for (int r = 0; r < nr; ++r) {
                 float *o = head + (size_t)r * hw;
                 const float *x = last + (size_t)r * buf_w;
