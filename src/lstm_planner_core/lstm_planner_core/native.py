@@ -20,6 +20,7 @@ import ctypes
 import hashlib
 import logging
 import os
+import platform
 import shutil
 import subprocess
 import tempfile
@@ -32,8 +33,11 @@ SOURCE_DIR = Path(__file__).with_name("native")
 _COMMON_FLAGS = ("-O3", "-march=native", "-fno-math-errno", "-fPIC", "-std=c11")
 # Per source: the recall kernel lets the compiler fuse multiply-adds (its determinism does not
 # depend on it, see the file); the cell walk must round exactly as Python does.
+# (-mprefer-vector-width is an x86 option: 512-bit vectors where the CPU has them.)
+_X86 = platform.machine().lower() in ("x86_64", "amd64")
 SOURCES = {
-    "recall_kernel.c": ("-ffp-contract=fast", "-mprefer-vector-width=512"),
+    "recall_kernel.c": ("-ffp-contract=fast",) + (("-mprefer-vector-width=512",) if _X86
+                                                  else ()),
     "cell_walk.c": ("-ffp-contract=off",),
 }
 
