@@ -211,22 +211,31 @@ class MapContext:
         (:meth:`CellWalkChecker.segments_blocked_batch`, free under the exact rule too) clears
         most segments, all paths in one call; the exact check decides the segments it flags.
         """
-        cells = [self.occupancy.world_to_cell(np.asarray(p, dtype=np.float64)) for p in paths_m]
-        fast = self._fast_checker()
-        if not cells:
+        if not paths_m:
             return []
-        starts = np.concatenate([c[:-1] for c in cells])
-        ends = np.concatenate([c[1:] for c in cells])
-        splits = np.cumsum([c.shape[0] - 1 for c in cells])[:-1]
+        # All paths as one point array (one transform); segment i joins point i and i + 1,
+        # except where one path ends and the next begins.
+        sizes = np.array([len(p) for p in paths_m])
+        cells = self.occupancy.world_to_cell(np.concatenate(
+            [np.asarray(p, dtype=np.float64) for p in paths_m]))
+        within = np.ones(cells.shape[0] - 1, dtype=bool)
+        within[np.cumsum(sizes)[:-1] - 1] = False
+        starts, ends = cells[:-1][within], cells[1:][within]
+        bounds = [0, *np.cumsum(sizes - 1).tolist()]
+
+        def per_path(hit: np.ndarray) -> list[np.ndarray]:   # np.split, without its overhead
+            return [hit[a:b] for a, b in zip(bounds[:-1], bounds[1:])]
+
+        fast = self._fast_checker()
         if fast is None:
-            return np.split(segments_blocked(self.blocked, starts, ends), splits)
+            return per_path(segments_blocked(self.blocked, starts, ends))
         finite = np.flatnonzero(np.isfinite(starts).all(axis=1) & np.isfinite(ends).all(axis=1))
         hit = np.ones(starts.shape[0], dtype=bool)
         hit[finite] = fast.segments_blocked_batch(starts[finite], ends[finite])
         flagged = finite[hit[finite]]
         if flagged.size:
             hit[flagged] = segments_blocked(self.blocked, starts[flagged], ends[flagged])
-        return np.split(hit, splits)
+        return per_path(hit)
 
     def shortcut(self, path_m: np.ndarray) -> np.ndarray:
         """Greedy forward vertex pruning (string pulling) of a free path ``[T, 2]``.
