@@ -115,8 +115,7 @@ class NativeEngine:
         gc = np.ascontiguousarray(gc)
         s = np.ascontiguousarray(starts, dtype=np.float32)
         g = np.ascontiguousarray(goals, dtype=np.float32)
-        d0 = np.asarray(starts, dtype=np.float64) - goals
-        active = np.ascontiguousarray((d0 * d0).sum(axis=1) > config.goal_threshold ** 2,
+        active = np.ascontiguousarray(~self._engine.at_goal(starts, goals, config),
                                       dtype=np.uint8)
         nodes = np.empty((b, config.max_steps, 2), dtype=np.float64)
         steps = np.empty(b, dtype=np.int64)

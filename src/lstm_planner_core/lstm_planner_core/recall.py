@@ -236,6 +236,12 @@ class _Engine:
             z = z + self.code_b
         return self.act(z) @ self.code_gate_w.T + self.bias[0]
 
+    @staticmethod
+    def at_goal(starts: np.ndarray, goals: np.ndarray, config: RecallConfig) -> np.ndarray:
+        """Bool ``[B]``: the queries that start within the goal threshold (0 steps)."""
+        d0 = np.asarray(starts, dtype=np.float64) - goals
+        return (d0 * d0).sum(axis=1) <= config.goal_threshold ** 2
+
     def run(self, gate_const: np.ndarray, starts: np.ndarray, goals: np.ndarray,
             config: RecallConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Recall for ``B`` queries.
@@ -264,8 +270,7 @@ class _Engine:
         reached = np.zeros(b, dtype=bool)
         active = np.ones(b, dtype=bool)
         thr2 = config.goal_threshold ** 2
-        d0 = starts.astype(np.float64) - goals
-        at_goal = (d0 * d0).sum(axis=1) <= thr2
+        at_goal = self.at_goal(starts, goals, config)
         if at_goal.any():
             reached[at_goal], steps[at_goal], active[at_goal] = True, 0, False
         # Every buffer and every view of one is made once, before the loop: per step only

@@ -33,6 +33,20 @@ static int point_blocked(const Grid *g, double cx, double cy)
     return 0;
 }
 
+/* Amanatides-Woo set-up along one axis: the cell step, the parameter distance between grid
+ * lines, and the parameter of the first grid line crossed (t in [0, 1] along the segment). */
+static void walk_axis(double d, int64_t i, double p0, int64_t *step, double *t_delta,
+                      double *t_next)
+{
+    if (d > 0.0) {
+        *step = 1; *t_delta = 1.0 / d; *t_next = ((double)(i + 1) - p0) / d;
+    } else if (d < 0.0) {
+        *step = -1; *t_delta = -1.0 / d; *t_next = ((double)i - p0) / d;
+    } else {
+        *step = 0; *t_delta = INFINITY; *t_next = INFINITY;
+    }
+}
+
 static int segment_blocked(const Grid *g, double x0, double y0, double x1, double y1)
 {
     if (point_blocked(g, x1, y1) || point_blocked(g, x0, y0))
@@ -46,20 +60,8 @@ static int segment_blocked(const Grid *g, double x0, double y0, double x1, doubl
     int64_t ix = (int64_t)floor(x0), iy = (int64_t)floor(y0);
     int64_t step_x, step_y;
     double t_dx, t_x, t_dy, t_y;
-    if (dx > 0.0) {
-        step_x = 1; t_dx = 1.0 / dx; t_x = ((double)(ix + 1) - x0) / dx;
-    } else if (dx < 0.0) {
-        step_x = -1; t_dx = -1.0 / dx; t_x = ((double)ix - x0) / dx;
-    } else {
-        step_x = 0; t_dx = INFINITY; t_x = INFINITY;
-    }
-    if (dy > 0.0) {
-        step_y = 1; t_dy = 1.0 / dy; t_y = ((double)(iy + 1) - y0) / dy;
-    } else if (dy < 0.0) {
-        step_y = -1; t_dy = -1.0 / dy; t_y = ((double)iy - y0) / dy;
-    } else {
-        step_y = 0; t_dy = INFINITY; t_y = INFINITY;
-    }
+    walk_axis(dx, ix, x0, &step_x, &t_dx, &t_x);
+    walk_axis(dy, iy, y0, &step_y, &t_dy, &t_y);
     for (;;) {
         if (t_x <= t_y) {
             if (t_x > 1.0)
