@@ -64,6 +64,12 @@ def tiny_cae_checkpoint(seed: int = 0) -> dict:
     return cae_checkpoint_dict(CAE(CAEConfig()).eval())
 
 
+def tiny_cae_model() -> CAE:
+    """The CAE of :func:`tiny_cae_checkpoint`."""
+    from lstm_planner_core.checkpoint import cae_from_dict
+    return cae_from_dict(tiny_cae_checkpoint()).model
+
+
 def tiny_config(epochs: int = 3, **kwargs) -> LSTMTrainConfig:
     """A seconds-long LSTM training recipe."""
     base = dict(model=TINY_LSTM, epochs=epochs, batch_size=20, learning_rate=1e-2,

@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 import torch
 
-from lstm_fixtures import TINY_RESIDUAL, fake_samples, tiny_cae_checkpoint, tiny_config
+from lstm_fixtures import (TINY_RESIDUAL, fake_samples, tiny_cae_checkpoint, tiny_cae_model,
+                           tiny_config)
 from lstm_planner_core.checkpoint import load_model, read_checkpoint
 from lstm_planner_core.cli_maps import load_environment, read_map_dir, save_environment
 from lstm_planner_core.collision import segments_blocked
@@ -145,7 +146,7 @@ def test_symmetries_round_trip_and_keep_collisions_exact():
 
 def test_dihedral_training_paths_are_collision_free_on_their_maps():
     samples = fake_samples(n=12)
-    data = prepare_lstm_data(samples, tiny_cae_checkpoint_model(), tiny_config(
+    data = prepare_lstm_data(samples, tiny_cae_model(), tiny_config(
         augment="dihedral"))
     n_maps = len(samples)
     assert data.images.shape[0] == 8 * n_maps and len(augmentation("dihedral")) == 7
@@ -159,18 +160,13 @@ def test_dihedral_training_paths_are_collision_free_on_their_maps():
 
 def test_mirror_augment_is_reproduced_by_augment_mirror():
     samples = fake_samples(n=10)
-    cae = tiny_cae_checkpoint_model()
+    cae = tiny_cae_model()
     old = prepare_lstm_data(samples, cae, tiny_config(mirror_augment=True))
     new = prepare_lstm_data(samples, cae, tiny_config(augment="mirror_y_neg_x"))
     np.testing.assert_array_equal(old.images, new.images)
     assert torch.equal(old.paths, new.paths) and torch.equal(old.map_index, new.map_index)
     assert tiny_config(mirror_augment=True, augment="dihedral").symmetries == \
         augmentation("dihedral")
-
-
-def tiny_cae_checkpoint_model():
-    from lstm_planner_core.checkpoint import cae_from_dict
-    return cae_from_dict(tiny_cae_checkpoint()).model
 
 
 @pytest.mark.parametrize("kwargs", [{"augment": "rot45"}, {"device": "tpu"},

@@ -9,7 +9,7 @@ import pytest
 import torch
 
 from lstm_fixtures import (TINY_RESIDUAL, FakeMapSamples, fake_samples, tiny_cae_checkpoint,
-                           tiny_config)
+                           tiny_cae_model, tiny_config)
 from lstm_planner_core import cli
 from lstm_planner_core.checkpoint import CheckpointError, load_model, read_checkpoint
 from lstm_planner_core.collision import segments_blocked
@@ -32,7 +32,7 @@ def _cells(points_net):
 def test_lstm_overfits_one_small_batch():
     samples = fake_samples(n=12)
     config = tiny_config(model=TINY_RESIDUAL)
-    data = prepare_lstm_data(samples, CAE().eval(), config)
+    data = prepare_lstm_data(samples, tiny_cae_model(), config)   # seeded: whatever ran before
     torch.manual_seed(0)
     lstm = PathLSTM(TINY_RESIDUAL)
     opt = torch.optim.Adam(lstm.parameters(), lr=1e-2)
@@ -100,6 +100,26 @@ def test_clearance_field_counts_the_map_border_as_an_obstacle():
     assert field[0, 0] == pytest.approx(0.5 * cell) and (field > 0).all()
 
 
+def test_cross_validation_queries_pair_held_out_starts_with_other_goals():
+    samples = fake_samples(n=40)
+    cae = tiny_cae_model()
+    plain = prepare_lstm_data(samples, cae, tiny_config())
+    crossed = prepare_lstm_data(samples, cae, tiny_config(val_cross_queries=50))
+    for (starts, goals, _), (p_starts, p_goals), (c_starts, c_goals) in zip(
+            plain.val, plain.val_free, crossed.val_free):
+        v = starts.shape[0]
+        assert np.array_equal(p_starts, starts) and np.array_equal(p_goals, goals)
+        assert c_starts.shape == c_goals.shape == (v + 50, 2)
+        assert np.array_equal(c_starts[:v], starts) and np.array_equal(c_goals[:v], goals)
+        start_of = {tuple(s): i for i, s in enumerate(starts)}
+        goal_of = {tuple(g): i for i, g in enumerate(goals)}
+        pairs = [(start_of[tuple(s)], goal_of[tuple(g)]) for s, g in zip(c_starts[v:],
+                                                                          c_goals[v:])]
+        assert all(i != j for i, j in pairs)                 # a start with another's goal
+    again = prepare_lstm_data(samples, cae, tiny_config(val_cross_queries=50))
+    assert all(np.array_equal(a[0], b[0]) for a, b in zip(again.val_free, crossed.val_free))
+
+
 def test_train_lstm_writes_a_loadable_run_and_resumes_identically(tmp_path):
     samples = fake_samples(n=30)
     cae = tiny_cae_checkpoint()
@@ -110,7 +130,8 @@ def test_train_lstm_writes_a_loadable_run_and_resumes_identically(tmp_path):
     full = train_lstm(samples, cae, config, tmp_path / "full", data_manifest="m1",
                       progress=False, command="test")
     assert len(full.history) == 2
-    for key in ("val_node_error", "val_free_rate", "train_node_mse", "train_collision"):
+    for key in ("val_node_error", "val_free_rate", "val_min_free_rate", "train_node_mse",
+                "train_collision"):
         assert key in full.history[-1]
     for name in ("model.pt", "last.pt", "learning_curve.csv", "learning_curve.png"):
         assert (tmp_path / "full" / name).is_file()

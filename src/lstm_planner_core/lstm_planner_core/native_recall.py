@@ -47,6 +47,12 @@ def _f32_ptr(a: np.ndarray | None):
     return None if a is None else a.ctypes.data_as(F32P)
 
 
+def _packed(w: np.ndarray) -> np.ndarray:
+    """``[in, stride]`` -> ``[stride / CHUNK, in, CHUNK]``: each chunk's column strip
+    contiguous, the layout of the kernel's matrix-vector products."""
+    return np.ascontiguousarray(w.reshape(w.shape[0], -1, _CHUNK).transpose(1, 0, 2))
+
+
 class NativeEngine:
     """The recall loop of a numpy :class:`~lstm_planner_core.recall._Engine` in C.
 
@@ -83,16 +89,18 @@ class NativeEngine:
         # Kept as attributes: the structure holds raw pointers into them.
         self._arrays = {
             "path_prev_t": f32(engine.path_prev_t), "path_goal_t": f32(engine.path_goal_t),
-            "path_b": f32(engine.path_b), "head_t": f32(engine.head_t),
-            "head_b": f32(engine.head_b)}
-        # [in, stride] -> [stride / CHUNK, in, CHUNK]: each chunk's column strip contiguous.
-        self._fused = [np.ascontiguousarray(
-            f32(w, pad).reshape(w.shape[0], -1, _CHUNK).transpose(1, 0, 2))
-            for w in engine.fused_t]
+            "path_b": f32(engine.path_b)}
+        self._fused = [_packed(f32(w, pad)) for w in engine.fused_t]
+        head_width = engine.head_t.shape[1]
+        head_pad = -head_width % _CHUNK
+        head_b = (engine.head_b if engine.head_b is not None
+                  else np.zeros(head_width, dtype=np.float32))
+        self._arrays["head_t"] = _packed(f32(engine.head_t, head_pad))
+        self._arrays["head_b"] = f32(head_b, head_pad)
         self._bias = [f32(b, pad) for b in engine.bias]
         net = Net(hidden=h, path_hidden=engine.path_hidden, layers=len(self._fused),
                   hypotheses=engine.hypotheses, residual=int(engine.residual), act=act,
-                  gate_stride=self._stride, head_width=engine.head_t.shape[1])
+                  gate_stride=self._stride, head_width=head_width)
         for name in ("path_prev_t", "path_goal_t", "path_b", "head_t", "head_b"):
             setattr(net, name, _f32_ptr(self._arrays[name]))
         for i, (w, b) in enumerate(zip(self._fused, self._bias)):

@@ -152,6 +152,10 @@ class LSTMTrainConfig:
             target (0 in the paper), so that recall homes in on the goal and stops.
         val_fraction: share of each map's queries held out for validation.
         val_max_queries: at most this many held-out queries per map.
+        val_cross_queries: per map, this many more validation queries that pair a held-out
+            start with another held-out query's goal (seeded, drawn once): the collision-free
+            rate needs no expert path, so it is measured on many more queries than the held-out
+            paths alone (one map's 1% of misses is invisible in 175 queries). 0 = off.
         blocking: how map values become blocked cells (image and validation checks).
         recall: recall settings used by the validation.
         seed: seeds everything.
@@ -182,6 +186,7 @@ class LSTMTrainConfig:
     extra_goal_steps: int = 0
     val_fraction: float = 0.05
     val_max_queries: int = 300
+    val_cross_queries: int = 0
     blocking: BlockingConfig = BlockingConfig()
     recall: RecallConfig = RecallConfig()
     seed: int = 0
@@ -209,7 +214,7 @@ class LSTMTrainConfig:
             raise ConfigError(f"device must be cpu, cuda, cuda:N or auto, got {self.device!r}")
         for name in ("feedback_noise_std", "collision_weight", "collision_margin", "grad_clip",
                      "min_lr_factor", "teacher_forcing_epochs", "extra_goal_steps",
-                     "score_weight"):
+                     "score_weight", "val_cross_queries"):
             if getattr(self, name) < 0:
                 raise ConfigError(f"{name} must be >= 0, got {getattr(self, name)}")
 
@@ -620,6 +625,9 @@ class LSTMData:
         lengths: int64 ``[N]`` nodes per path (start and goal included).
         val: per original map, the held-out ``(starts [V, 2], goals [V, 2], paths [V, T, 2])``
             in the network frame.
+        val_free: per original map, the ``(starts [W, 2], goals [W, 2])`` (network frame) whose
+            recalled paths give the collision-free rate: the held-out pairs, then
+            ``val_cross_queries`` cross pairs.
         occupancies: per original map, the full-resolution map (validation checks).
         frames: per original map, its network frame.
     """
@@ -631,6 +639,7 @@ class LSTMData:
     paths: torch.Tensor
     lengths: torch.Tensor
     val: list[tuple[np.ndarray, np.ndarray, np.ndarray]]
+    val_free: list[tuple[np.ndarray, np.ndarray]]
     occupancies: list[OccupancyMap]
     frames: list[NetworkFrame]
 
@@ -645,7 +654,7 @@ def prepare_lstm_data(samples: Sequence[MapSamplesLike], cae: CAE,
     if not samples:
         raise ValueError("no maps to train on")
     rng = np.random.default_rng(config.seed)
-    images, train_paths, train_maps, val, occs, frames = [], [], [], [], [], []
+    images, train_paths, train_maps, val, val_free, occs, frames = [], [], [], [], [], [], []
     for m, ms in enumerate(samples):
         paths_m = np.asarray(ms.paths, dtype=np.float64)
         if paths_m.ndim != 3 or paths_m.shape[2] != 2 or paths_m.shape[1] < 2:
@@ -662,6 +671,9 @@ def prepare_lstm_data(samples: Sequence[MapSamplesLike], cae: CAE,
         n_val = min(config.val_max_queries, max(1, int(round(n * config.val_fraction))))
         v, t = order[:n_val], order[n_val:]
         val.append((net[v, 0].copy(), net[v, -1].copy(), net[v].copy()))
+        # Own generator: the cross pairs leave the split (and the paths trained on) unchanged.
+        val_free.append(_free_rate_queries(net[v, 0], net[v, -1], config.val_cross_queries,
+                                           np.random.default_rng([config.seed, m, 1])))
         train_paths.append(net[t])
         train_maps.append(np.full(t.size, m))
     n_maps = len(samples)
@@ -683,7 +695,22 @@ def prepare_lstm_data(samples: Sequence[MapSamplesLike], cae: CAE,
                     map_index=torch.from_numpy(np.concatenate(train_maps).astype(np.int64)),
                     paths=torch.from_numpy(np.concatenate(padded).astype(np.float32)),
                     lengths=torch.from_numpy(np.concatenate(lengths).astype(np.int64)),
-                    val=val, occupancies=occs, frames=frames)
+                    val=val, val_free=val_free, occupancies=occs, frames=frames)
+
+
+def _free_rate_queries(starts: np.ndarray, goals: np.ndarray, cross: int,
+                       rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """The held-out pairs ``[V, 2]`` and ``cross`` pairs of a start with another pair's goal.
+
+    Starts and goals are drawn independently (Cs and Cg, or free points anywhere), so a start
+    with another query's goal is a query of the same distribution.
+    """
+    v = starts.shape[0]
+    if cross == 0 or v < 2:
+        return starts.copy(), goals.copy()
+    i = rng.integers(0, v, cross)
+    j = (i + rng.integers(1, v, cross)) % v                      # another query's goal
+    return np.concatenate([starts, starts[i]]), np.concatenate([goals, goals[j]])
 
 
 # --------------------------------------------------------------------------------------------
@@ -786,7 +813,9 @@ def validate_lstm(model: PathModel, data: LSTMData, config: LSTMTrainConfig) -> 
     ``val_node_error``: mean distance (network units) between the nodes recalled for the
     expert's node count and the expert's nodes; ``val_free_rate``: share of recalled paths
     (recall as deployed, goal joined) that touch no blocked cell of the full-resolution map;
-    ``val_reached_rate``: share that came within the goal threshold.
+    ``val_min_free_rate``: the worst map's collision-free rate; ``val_reached_rate``: share that
+    came within the goal threshold. The rates are over ``data.val_free`` (the held-out pairs,
+    and the cross pairs of ``val_cross_queries``).
     """
     from lstm_planner_core.evaluate import paths_free_world
     lstm = model.lstm.eval()
@@ -801,12 +830,14 @@ def validate_lstm(model: PathModel, data: LSTMData, config: LSTMTrainConfig) -> 
                                 torch.from_numpy(goals).float().to(device),
                                 steps).double().cpu().numpy()
         errs.append(np.linalg.norm(pred - paths[:, 1:], axis=-1).mean(axis=1))
-        res = recaller.recall_batch(starts, goals, codes=data.codes[m].cpu().numpy())
+        free_starts, free_goals = data.val_free[m]
+        res = recaller.recall_batch(free_starts, free_goals, codes=data.codes[m].cpu().numpy())
         world = data.frames[m].net_to_world(res.paths)
         free.append(paths_free_world(data.occupancies[m], world, res.lengths, config.blocking))
         reached.append(res.reached_goal)
     return {"val_node_error": float(np.concatenate(errs).mean()),
             "val_free_rate": float(np.concatenate(free).mean()),
+            "val_min_free_rate": float(min(f.mean() for f in free)),
             "val_reached_rate": float(np.concatenate(reached).mean())}
 
 
@@ -942,7 +973,7 @@ def train_lstm(samples: Sequence[MapSamplesLike], cae_checkpoint: dict[str, Any]
         write_learning_curve(history, out, "path LSTM",
                              [("loss", ("train_node_mse", "train_collision")),
                               ("node error", ("val_node_error",)),
-                              ("rate", ("val_free_rate", "val_reached_rate"))],
+                              ("rate", ("val_free_rate", "val_min_free_rate", "val_reached_rate"))],
                              png=_plot_now(epoch, config.epochs, config.plot_every))
         if log_epochs:
             print(f"lstm epoch {epoch + 1}: " + " ".join(

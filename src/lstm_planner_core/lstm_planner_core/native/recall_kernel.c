@@ -36,8 +36,9 @@ typedef struct {
     const float *path_b;        /* [Hp] or NULL */
     const float *fused_t[MAX_LAYERS];   /* [in_l + H, gate_stride], packed: block_matvec */
     const float *bias[MAX_LAYERS];      /* [gate_stride]; layer 0's is in gate_const */
-    const float *head_t;        /* [H, head_width] */
-    const float *head_b;        /* [head_width] or NULL */
+    const float *head_t;        /* [H, head stride], packed as fused_t; the head stride is
+                                 * head_width rounded up to CHUNK */
+    const float *head_b;        /* [head stride] (zeros where the head has no bias) */
 } Net;
 
 static inline float tanh_fast(float x)
@@ -168,21 +169,22 @@ int lp_recall(const Net *net, int64_t batch, const float *gate_const, int64_t gc
               uint8_t *reached)
 {
     const int h = net->hidden, hp = net->path_hidden, layers = net->layers;
-    const int gs = net->gate_stride, k_hyp = net->hypotheses, hw = net->head_width;
+    const int gs = net->gate_stride, k_hyp = net->hypotheses;
+    const int hs = (net->head_width + CHUNK - 1) / CHUNK * CHUNK;   /* head stride */
     if (layers < 1 || layers > MAX_LAYERS || gs < 4 * h || gs % CHUNK != 0)
         return -2;
     const int in0 = hp + h, in_n = 2 * h;       /* per-row input buffer widths */
     const int buf_w = in0 > in_n ? in0 : in_n;
     float *mem = malloc(sizeof(float) * (size_t)ROWS *
-                        ((size_t)layers * (buf_w + h) + 2 * (size_t)gs + buf_w + hp + hw + 8));
+                        ((size_t)layers * (buf_w + h) + 2 * (size_t)gs + buf_w + hp + hs + 8));
     if (!mem)
         return -1;
     float *bufs = mem;                                     /* [layers][ROWS][buf_w] */
     float *cells = bufs + (size_t)layers * ROWS * buf_w;   /* [layers][ROWS][h] */
     float *gates = cells + (size_t)layers * ROWS * h;      /* [ROWS][gs] */
     float *goal_part = gates + (size_t)ROWS * gs;          /* [ROWS][hp] */
-    float *head = goal_part + (size_t)ROWS * hp;           /* [ROWS][hw] */
-    float *prev = head + (size_t)ROWS * hw;                /* [ROWS][2] */
+    float *head = goal_part + (size_t)ROWS * hp;           /* [ROWS][hs] */
+    float *prev = head + (size_t)ROWS * hs;                /* [ROWS][2] */
     float *goal = prev + 2 * ROWS;                         /* [ROWS][2] */
     float *gc = goal + 2 * ROWS;                           /* [ROWS][gs] */
     float *xt = gc + (size_t)ROWS * gs;                    /* [buf_w][ROWS] */
@@ -256,14 +258,9 @@ int lp_recall(const Net *net, int64_t batch, const float *gate_const, int64_t gc
              * layer's input: hp wide for layer 0, h above). */
             const int last_slot = layers == 1 ? hp : h;
             const float *last = bufs + (size_t)(layers - 1) * ROWS * buf_w + last_slot;
+            block_matvec(net->head_t, h, hs, last, buf_w, net->head_b, 0, head, hs, nr, xt);
             for (int r = 0; r < nr; ++r) {
-                float *o = head + (size_t)r * hw;
-                const float *x = last + (size_t)r * buf_w;
-                for (int j = 0; j < hw; ++j)
-                    o[j] = net->head_b ? net->head_b[j] : 0.0f;
-                for (int m = 0; m < h; ++m)
-                    for (int j = 0; j < hw; ++j)
-                        o[j] += x[m] * net->head_t[(size_t)m * hw + j];
+                const float *o = head + (size_t)r * hs;
                 int best = 0;
                 for (int j = 1; j < k_hyp; ++j)   /* first maximum, as numpy's argmax */
                     if (o[2 * k_hyp + j] > o[2 * k_hyp + best])
