@@ -82,6 +82,22 @@ def test_native_batch_equals_single_bit_for_bit(config):
     assert np.array_equal(np.nan_to_num(again.paths), np.nan_to_num(batch.paths))
 
 
+def test_queries_stream_through_the_block_in_any_order():
+    """Finished queries hand their slot to the next one: with many queries of mixed lengths,
+    the paths do not depend on the order (nor on which slot a query ran in)."""
+    model = random_model(TINY_RESIDUAL, seed=3)
+    recaller = Recaller(model, RecallConfig(goal_threshold=0.3, max_steps=25, engine="native"))
+    image, starts, goals = _queries(120, seed=5)
+    goals[::7] = starts[::7]                             # some at the goal: 0 steps
+    ctx = recaller.context(image)
+    batch = recaller.recall_batch(starts, goals, contexts=ctx)
+    assert len(set(batch.steps.tolist())) > 5            # lengths from 0 to max_steps
+    order = np.random.default_rng(0).permutation(120)
+    shuffled = recaller.recall_batch(starts[order], goals[order], contexts=ctx)
+    assert np.array_equal(shuffled.steps, batch.steps[order])
+    assert np.array_equal(np.nan_to_num(shuffled.paths), np.nan_to_num(batch.paths[order]))
+
+
 def _random_segments(n: int, rng: np.random.Generator, rows: int, cols: int):
     a = rng.uniform(-1.0, [cols + 1.0, rows + 1.0], (n, 2))
     b = a + rng.normal(0.0, 4.0, (n, 2))

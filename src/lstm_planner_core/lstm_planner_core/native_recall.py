@@ -138,13 +138,13 @@ class NativeEngine:
                 active[lo:].ctypes.data, config.max_steps, config.goal_threshold ** 2,
                 nodes[lo:].ctypes.data, steps[lo:].ctypes.data, reached[lo:].ctypes.data)
 
-        # ctypes releases the GIL during the call, so threads run the parts in parallel. The
-        # parts are whole blocks of the kernel: each row is computed exactly as in one call.
+        # ctypes releases the GIL during the call, so threads run the parts in parallel. A
+        # query's path does not depend on the other queries of its call (see the C file).
         parts = min(config.threads, b // (2 * _ROWS)) if b else 1
         if parts <= 1:
             codes = [part(0, b)]
         else:
-            bounds = [min(b, -(-b * k // parts // _ROWS) * _ROWS) for k in range(parts + 1)]
+            bounds = [b * k // parts for k in range(parts + 1)]
             with ThreadPoolExecutor(parts) as pool:
                 codes = list(pool.map(part, bounds[:-1], bounds[1:]))
         if any(codes):

@@ -156,11 +156,70 @@ static void branch_act(float *v, int n, int act)
     }
 }
 
+/* Per-block scratch and the query each of its ROWS rows (slots) is recalling. */
+typedef struct {
+    int buf_w, hp, h, gs, layers;
+    float *bufs;        /* [layers][ROWS][buf_w]: each layer's input, then its hidden state */
+    float *cells;       /* [layers][ROWS][h] */
+    float *gc;          /* [ROWS][gs]: constant first-layer gate input */
+    float *goal_part;   /* [ROWS][hp]: goal part of the path branch (+ its bias) */
+    float *prev;        /* [ROWS][2] */
+    float *goal;        /* [ROWS][2] */
+    int64_t query[ROWS];
+    int step[ROWS];
+} Block;
+
+/* Start query q in slot r: zero state, its constant inputs. */
+static void slot_load(Block *b, const Net *net, int r, int64_t q, const float *gate_const,
+                      int64_t gc_stride, const float *starts, const float *goals)
+{
+    for (int l = 0; l < b->layers; ++l) {
+        memset(b->bufs + ((size_t)l * ROWS + r) * b->buf_w, 0, sizeof(float) * b->buf_w);
+        memset(b->cells + ((size_t)l * ROWS + r) * b->h, 0, sizeof(float) * b->h);
+    }
+    memcpy(b->gc + (size_t)r * b->gs, gate_const + q * gc_stride, sizeof(float) * b->gs);
+    b->prev[2 * r] = starts[2 * q];
+    b->prev[2 * r + 1] = starts[2 * q + 1];
+    b->goal[2 * r] = goals[2 * q];
+    b->goal[2 * r + 1] = goals[2 * q + 1];
+    for (int j = 0; j < b->hp; ++j) {
+        float z = net->path_b ? net->path_b[j] : 0.0f;
+        z += b->goal[2 * r] * net->path_goal_t[j];
+        b->goal_part[r * b->hp + j] = z + b->goal[2 * r + 1] * net->path_goal_t[b->hp + j];
+    }
+    b->query[r] = q;
+    b->step[r] = 0;
+}
+
+/* Move slot src's whole state to slot dst. */
+static void slot_move(Block *b, int dst, int src)
+{
+    for (int l = 0; l < b->layers; ++l) {
+        memcpy(b->bufs + ((size_t)l * ROWS + dst) * b->buf_w,
+               b->bufs + ((size_t)l * ROWS + src) * b->buf_w, sizeof(float) * b->buf_w);
+        memcpy(b->cells + ((size_t)l * ROWS + dst) * b->h,
+               b->cells + ((size_t)l * ROWS + src) * b->h, sizeof(float) * b->h);
+    }
+    memcpy(b->gc + (size_t)dst * b->gs, b->gc + (size_t)src * b->gs, sizeof(float) * b->gs);
+    memcpy(b->goal_part + (size_t)dst * b->hp, b->goal_part + (size_t)src * b->hp,
+           sizeof(float) * b->hp);
+    memcpy(b->prev + 2 * dst, b->prev + 2 * src, 2 * sizeof(float));
+    memcpy(b->goal + 2 * dst, b->goal + 2 * src, 2 * sizeof(float));
+    b->query[dst] = b->query[src];
+    b->step[dst] = b->step[src];
+}
+
 /* Recall B queries.
  *
  * gate_const: [B or 1, gate_stride] (gc_stride = gate_stride or 0); starts, goals: [B, 2];
  * active: [B] (0: already at the goal, not run). Writes nodes [B, max_steps, 2] (NaN after a
  * query's last step), steps [B] (max_steps unless reached), reached [B].
+ *
+ * The queries stream through one block of ROWS slots: a query that reaches its goal (or
+ * max_steps) hands its slot to the next query, and once none is left the live slots are
+ * kept contiguous, so a block never computes finished rows (queries of very different
+ * lengths cost the sum of their steps, not ROWS times the longest). A row's arithmetic does
+ * not depend on its slot or on the other rows, so each query's path is the same in any batch.
  * Returns 0, or -1 when scratch memory cannot be allocated, -2 for a bad configuration.
  */
 int lp_recall(const Net *net, int64_t batch, const float *gate_const, int64_t gc_stride,
@@ -179,111 +238,118 @@ int lp_recall(const Net *net, int64_t batch, const float *gate_const, int64_t gc
                         ((size_t)layers * (buf_w + h) + 2 * (size_t)gs + buf_w + hp + hs + 8));
     if (!mem)
         return -1;
-    float *bufs = mem;                                     /* [layers][ROWS][buf_w] */
-    float *cells = bufs + (size_t)layers * ROWS * buf_w;   /* [layers][ROWS][h] */
-    float *gates = cells + (size_t)layers * ROWS * h;      /* [ROWS][gs] */
-    float *goal_part = gates + (size_t)ROWS * gs;          /* [ROWS][hp] */
-    float *head = goal_part + (size_t)ROWS * hp;           /* [ROWS][hs] */
-    float *prev = head + (size_t)ROWS * hs;                /* [ROWS][2] */
-    float *goal = prev + 2 * ROWS;                         /* [ROWS][2] */
-    float *gc = goal + 2 * ROWS;                           /* [ROWS][gs] */
-    float *xt = gc + (size_t)ROWS * gs;                    /* [buf_w][ROWS] */
+    Block blk = {.buf_w = buf_w, .hp = hp, .h = h, .gs = gs, .layers = layers};
+    blk.bufs = mem;
+    blk.cells = blk.bufs + (size_t)layers * ROWS * buf_w;
+    float *gates = blk.cells + (size_t)layers * ROWS * h;  /* [ROWS][gs] */
+    blk.goal_part = gates + (size_t)ROWS * gs;
+    float *head = blk.goal_part + (size_t)ROWS * hp;       /* [ROWS][hs] */
+    blk.prev = head + (size_t)ROWS * hs;
+    blk.goal = blk.prev + 2 * ROWS;
+    blk.gc = blk.goal + 2 * ROWS;
+    float *xt = blk.gc + (size_t)ROWS * gs;                /* [buf_w][ROWS] */
+    float *const bufs = blk.bufs, *const cells = blk.cells;
+    float *const prev = blk.prev, *const goal = blk.goal, *const goal_part = blk.goal_part;
 
     for (int64_t i = 0; i < batch * max_steps * 2; ++i)
         nodes[i] = NAN;
-    for (int64_t lo = 0; lo < batch; lo += ROWS) {
-        const int nr = (int)(batch - lo < ROWS ? batch - lo : ROWS);
-        int live[ROWS] = {0};
-        int n_live = 0;
-        memset(mem, 0, sizeof(float) * (size_t)layers * ROWS * (buf_w + h));
-        for (int r = 0; r < nr; ++r) {
-            const int64_t q = lo + r;
+    int64_t next = 0;   /* the next query to start */
+    int nr = 0;         /* live slots: 0 .. nr - 1 */
+    for (;;) {
+        while (nr < ROWS && next < batch) {   /* fill the free slots */
+            const int64_t q = next++;
             steps[q] = active[q] ? max_steps : 0;
             reached[q] = !active[q];
-            live[r] = active[q];
-            n_live += live[r];
-            prev[2 * r] = starts[2 * q];
-            prev[2 * r + 1] = starts[2 * q + 1];
-            goal[2 * r] = goals[2 * q];
-            goal[2 * r + 1] = goals[2 * q + 1];
+            if (active[q])
+                slot_load(&blk, net, nr++, q, gate_const, gc_stride, starts, goals);
+        }
+        if (nr == 0)
+            break;
+        for (int r = 0; r < nr; ++r) {   /* path branch into layer 0's input slot */
+            float *z = bufs + (size_t)r * buf_w;
             for (int j = 0; j < hp; ++j) {
-                float z = net->path_b ? net->path_b[j] : 0.0f;
-                z += goal[2 * r] * net->path_goal_t[j];
-                goal_part[r * hp + j] = z + goal[2 * r + 1] * net->path_goal_t[hp + j];
+                const float v = goal_part[r * hp + j] + prev[2 * r] * net->path_prev_t[j];
+                z[j] = v + prev[2 * r + 1] * net->path_prev_t[hp + j];
             }
+            branch_act(z, hp, net->act);
         }
-        for (int r = 0; r < ROWS; ++r) {   /* this block's constant gate inputs */
-            if (r < nr)
-                memcpy(gc + (size_t)r * gs, gate_const + (lo + r) * gc_stride,
-                       sizeof(float) * gs);
+        for (int l = 0; l < layers; ++l) {
+            float *buf = bufs + (size_t)l * ROWS * buf_w;
+            float *c = cells + (size_t)l * ROWS * h;
+            const int n_in = (l == 0 ? hp : h) + h;
+            if (l == 0)
+                block_matvec(net->fused_t[0], n_in, gs, buf, buf_w, blk.gc, gs, gates, gs, nr,
+                             xt);
             else
-                memset(gc + (size_t)r * gs, 0, sizeof(float) * gs);
-        }
-        for (int k = 0; k < max_steps && n_live > 0; ++k) {
-            for (int r = 0; r < nr; ++r) {   /* path branch into layer 0's input slot */
-                float *z = bufs + (size_t)r * buf_w;
-                for (int j = 0; j < hp; ++j) {
-                    const float v = goal_part[r * hp + j] + prev[2 * r] * net->path_prev_t[j];
-                    z[j] = v + prev[2 * r + 1] * net->path_prev_t[hp + j];
-                }
-                branch_act(z, hp, net->act);
-            }
-            for (int l = 0; l < layers; ++l) {
-                float *buf = bufs + (size_t)l * ROWS * buf_w;
-                float *c = cells + (size_t)l * ROWS * h;
-                const int n_in = (l == 0 ? hp : h) + h;
-                if (l == 0)
-                    block_matvec(net->fused_t[0], n_in, gs, buf, buf_w, gc, gs, gates, gs, nr, xt);
-                else
-                    block_matvec(net->fused_t[l], n_in, gs, buf, buf_w, net->bias[l], 0,
-                                 gates, gs, nr, xt);
-                for (int r = 0; r < nr; ++r) {
-                    float *g = gates + (size_t)r * gs;
-                    float *cr = c + (size_t)r * h;
-                    float *slot = buf + (size_t)r * buf_w + (n_in - h);
-                    tanh_inplace(g, 4 * h);
-                    for (int j = 0; j < h; ++j) {
-                        const float s_in = 0.5f * g[j] + 0.5f;
-                        const float s_forget = 0.5f * g[h + j] + 0.5f;
-                        const float s_out = 0.5f * g[2 * h + j] + 0.5f;
-                        cr[j] = cr[j] * s_forget + s_in * g[3 * h + j];
-                        slot[j] = s_out * tanh_fast(cr[j]);
-                    }
-                    if (l + 1 < layers)
-                        memcpy(bufs + ((size_t)(l + 1) * ROWS + r) * buf_w, slot,
-                               sizeof(float) * h);
-                }
-            }
-            /* The head reads the last layer's hidden state (its recurrent slot, after the
-             * layer's input: hp wide for layer 0, h above). */
-            const int last_slot = layers == 1 ? hp : h;
-            const float *last = bufs + (size_t)(layers - 1) * ROWS * buf_w + last_slot;
-            block_matvec(net->head_t, h, hs, last, buf_w, net->head_b, 0, head, hs, nr, xt);
+                block_matvec(net->fused_t[l], n_in, gs, buf, buf_w, net->bias[l], 0,
+                             gates, gs, nr, xt);
             for (int r = 0; r < nr; ++r) {
-                const float *o = head + (size_t)r * hs;
-                int best = 0;
-                for (int j = 1; j < k_hyp; ++j)   /* first maximum, as numpy's argmax */
-                    if (o[2 * k_hyp + j] > o[2 * k_hyp + best])
-                        best = j;
-                float nx = o[2 * best], ny = o[2 * best + 1];
-                if (net->residual) {
-                    nx += prev[2 * r];
-                    ny += prev[2 * r + 1];
+                float *g = gates + (size_t)r * gs;
+                float *cr = c + (size_t)r * h;
+                float *slot = buf + (size_t)r * buf_w + (n_in - h);
+                tanh_inplace(g, 4 * h);
+                for (int j = 0; j < h; ++j) {
+                    const float s_in = 0.5f * g[j] + 0.5f;
+                    const float s_forget = 0.5f * g[h + j] + 0.5f;
+                    const float s_out = 0.5f * g[2 * h + j] + 0.5f;
+                    cr[j] = cr[j] * s_forget + s_in * g[3 * h + j];
+                    slot[j] = s_out * tanh_fast(cr[j]);
                 }
-                prev[2 * r] = nx;
-                prev[2 * r + 1] = ny;
-                if (!live[r])
-                    continue;
-                const int64_t q = lo + r;
-                nodes[(q * max_steps + k) * 2] = nx;
-                nodes[(q * max_steps + k) * 2 + 1] = ny;
-                const float dx = nx - goal[2 * r], dy = ny - goal[2 * r + 1];
-                if (dx * dx + dy * dy <= threshold_sq) {
-                    steps[q] = k + 1;
-                    reached[q] = 1;
-                    live[r] = 0;
-                    --n_live;
-                }
+                if (l + 1 < layers)
+                    memcpy(bufs + ((size_t)(l + 1) * ROWS + r) * buf_w, slot,
+                           sizeof(float) * h);
+            }
+        }
+        /* The head reads the last layer's hidden state (its recurrent slot, after the
+         * layer's input: hp wide for layer 0, h above). */
+        const int last_slot = layers == 1 ? hp : h;
+        const float *last = bufs + (size_t)(layers - 1) * ROWS * buf_w + last_slot;
+        block_matvec(net->head_t, h, hs, last, buf_w, net->head_b, 0, head, hs, nr, xt);
+        int done[ROWS] = {0};
+        for (int r = 0; r < nr; ++r) {
+            const float *o = head + (size_t)r * hs;
+            int best = 0;
+            for (int j = 1; j < k_hyp; ++j)   /* first maximum, as numpy's argmax */
+                if (o[2 * k_hyp + j] > o[2 * k_hyp + best])
+                    best = j;
+            float nx = o[2 * best], ny = o[2 * best + 1];
+            if (net->residual) {
+                nx += prev[2 * r];
+                ny += prev[2 * r + 1];
+            }
+            prev[2 * r] = nx;
+            prev[2 * r + 1] = ny;
+            const int64_t q = blk.query[r];
+            const int k = blk.step[r]++;
+            nodes[(q * max_steps + k) * 2] = nx;
+            nodes[(q * max_steps + k) * 2 + 1] = ny;
+            const float dx = nx - goal[2 * r], dy = ny - goal[2 * r + 1];
+            if (dx * dx + dy * dy <= threshold_sq) {
+                steps[q] = k + 1;
+                reached[q] = 1;
+                done[r] = 1;
+            } else if (k + 1 == max_steps) {
+                done[r] = 1;
+            }
+        }
+        /* Finished slots, last first: the next query takes the slot, or the last live slot
+         * moves into it (slots above r are live by then). */
+        for (int r = nr - 1; r >= 0; --r) {
+            if (!done[r])
+                continue;
+            while (next < batch && !active[next]) {   /* at the goal already: not run */
+                steps[next] = 0;
+                reached[next] = 1;
+                ++next;
+            }
+            if (next < batch) {
+                steps[next] = max_steps;
+                reached[next] = 0;
+                slot_load(&blk, net, r, next++, gate_const, gc_stride, starts, goals);
+            } else {
+                if (r != nr - 1)
+                    slot_move(&blk, r, nr - 1);
+                --nr;
             }
         }
     }
