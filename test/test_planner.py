@@ -425,3 +425,21 @@ def test_the_network_path_ends_at_the_goal_without_a_step_back() -> None:
         path = result.path_m
         assert np.array_equal(path[-1], goal)
         assert (np.linalg.norm(path[1:-1] - goal, axis=1) > FAST.goal_tolerance_m).all()
+
+
+def test_batched_endpoint_pinning_equals_pinning_one_by_one():
+    from lstm_planner_core.planner import _pin_endpoints, _pin_endpoints_many
+    rng = np.random.default_rng(0)
+    starts, goals = list(rng.uniform(0, 1, (6, 2))), list(rng.uniform(0, 1, (6, 2)))
+    paths = [np.stack([s + 1e-12, rng.uniform(0, 1, 2), g - 1e-12]) for s, g in zip(starts,
+                                                                                     goals)]
+    paths[1][0] += 0.5                                   # start far: prepended
+    paths[2][-1] = np.nan                                # NaN end: the goal appended
+    paths[3] = paths[3][[0, 2]]                          # two nodes
+    for batch in (paths, paths[:4] + [[[0.1, 0.2]], "junk"]):   # well-formed, then not
+        got = _pin_endpoints_many(batch, starts[:len(batch)], goals[:len(batch)])
+        for p, s, g, pinned in zip(batch, starts, goals, got):
+            want = _pin_endpoints(p, s, g)
+            assert np.array_equal(pinned, want, equal_nan=True)
+            assert np.array_equal(pinned[0], s) and np.array_equal(pinned[-1], g)
+    assert np.array_equal(paths[0][0], starts[0] + 1e-12)   # the proposals are not modified

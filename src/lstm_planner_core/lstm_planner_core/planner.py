@@ -534,8 +534,8 @@ class LearnedPlanner:
             if len(proposals) != len(todo):
                 raise RuntimeError(f"the proposer returned {len(proposals)} paths for "
                                    f"{len(todo)} queries")
-        pinned = {i: _pin_endpoints(p, queries[i].start_m, queries[i].goal_m)
-                  for i, p in zip(todo, proposals)}
+        pinned = dict(zip(todo, _pin_endpoints_many(
+            proposals, [queries[i].start_m for i in todo], [queries[i].goal_m for i in todo])))
         bad_of = dict(zip(todo, context.segments_blocked_many([pinned[i] for i in todo])))
         shared_s = (time.perf_counter() - t0) / n
         results: list[PlanResult] = []
@@ -731,6 +731,30 @@ def _pin_endpoints(path: Any, start_m: np.ndarray, goal_m: np.ndarray) -> np.nda
     else:
         nodes = np.concatenate([nodes, goal_m[None]], axis=0)
     return nodes
+
+
+def _pin_endpoints_many(paths: Sequence[Any], starts_m: Sequence[np.ndarray],
+                        goals_m: Sequence[np.ndarray]) -> list[np.ndarray]:
+    """:func:`_pin_endpoints` of every path; well-formed proposals (float ``[T >= 2, 2]``
+    arrays whose ends lie within 1e-9 m of their start and goal, as the network's do) in one
+    pass: copied into one array, pinned there, and returned as its row slices."""
+    well_formed = all(isinstance(p, np.ndarray) and p.ndim == 2 and p.shape[1] == 2
+                      and p.shape[0] >= 2 for p in paths)
+    if not paths or not well_formed:
+        return [_pin_endpoints(p, s, g) for p, s, g in zip(paths, starts_m, goals_m)]
+    sizes = np.fromiter(map(len, paths), dtype=np.int64, count=len(paths))
+    ends = np.cumsum(sizes)
+    firsts, lasts = ends - sizes, ends - 1
+    flat = np.concatenate(paths).astype(np.float64, copy=False)
+    starts, goals = np.asarray(starts_m, dtype=np.float64), np.asarray(goals_m, dtype=np.float64)
+    near = ((np.abs(flat[firsts] - starts) <= 1e-9).all(axis=1)
+            & (np.abs(flat[lasts] - goals) <= 1e-9).all(axis=1))   # NaN is never near
+    flat[firsts], flat[lasts] = starts, goals
+    bounds = ends.tolist()
+    pinned = [flat[a:b] for a, b in zip([0, *bounds[:-1]], bounds)]
+    for i in np.flatnonzero(~near).tolist():                      # the rest one by one
+        pinned[i] = _pin_endpoints(paths[i], starts_m[i], goals_m[i])
+    return pinned
 
 
 def _colliding_stretches(bad: np.ndarray, node_ok: np.ndarray) -> list[tuple[int, int]]:
