@@ -14,7 +14,7 @@ cd "$(dirname "$0")/.."
 run() { echo "+ $*" >&2; scripts/with_env.sh env OPENBLAS_NUM_THREADS=1 "$@"; }
 
 MAPS=models/paper/maps
-DATA_SC=${DATA_SC:-data/paper_v12}
+DATA_SC=${DATA_SC:-data/paper_v8}
 DATA_RRT=${DATA_RRT:-data/paper_rrt}
 RUNS=${RUNS:-runs}
 LSTM_EPOCHS=${LSTM_EPOCHS:-}
@@ -24,7 +24,7 @@ epochs_arg=()
 # 1. The 10 maps are committed (models/paper/maps/README.md has the command that made them).
 # 2. Datasets: 3500 Cs -> Cg pairs per map.
 run lstm-planner dataset build --out "$DATA_SC" --maps "$MAPS" --pairs 3500 \
-  --teacher shortest_clearance --filter vertices --nodes 12 --workers 2 --seed 0 --no-progress
+  --teacher shortest_clearance --filter vertices --nodes 8 --workers 2 --seed 0 --no-progress
 run lstm-planner dataset build --out "$DATA_RRT" --maps "$MAPS" --pairs 3500 \
   --teacher rrt_paper --filter mode --workers 2 --seed 0 --no-progress
 # 3. CAE (Table 1, linear last layer). The shipped CAE was stopped after 2 of the recipe's 60

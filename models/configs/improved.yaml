@@ -47,12 +47,14 @@ lstm:
   feedback_noise_std: 0.005       # deviation
   detach_feedback: false
   mirror_augment: true            # deviation: y = -x mirror keeps Cs and Cg in place
-  collision_weight: 5.0           # deviation: collision-aware hinge (map 1: 1 -> 3 -> 5 gave
-                                  # 99.1, 99.5, 99.6%)
+  collision_weight: 10.0          # deviation: collision-aware hinge (12 nodes, map 1: weight
+                                  # 1 -> 3 -> 5 gave 99.1, 99.5, 99.6%; 8 nodes: 5 -> 8 -> 10
+                                  # gave 98.1, 99.9 (worst map 99.5), 99.96% (worst 99.8))
   collision_margin: 0.02
-  collision_samples: 8             # per segment; 12-node paths have long segments
+  collision_samples: 16           # per segment: 8-node paths have long segments
   extra_goal_steps: 2             # deviation
   val_fraction: 0.05
+  val_cross_queries: 2000         # the free rate of model selection on ~2200 queries per map
   recall:
     goal_threshold: 0.05
     max_steps: 40

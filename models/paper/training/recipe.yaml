@@ -1,4 +1,4 @@
-# /work/main/install/lstm_planner_core/lib/lstm_planner_core/lstm-planner train lstm --config runs/improved_cw5.yaml --data data/paper_v12 --cae runs/cae_improved/model.pt --out runs/paper_v12_cw5 --threads 1 --no-progress
+# /work/main/install/lstm_planner_core/lib/lstm_planner_core/lstm-planner train lstm --config runs/improved_v8b.yaml --data data/paper_v8 --cae runs/cae_improved/model.pt --out runs/paper_v8b --threads 1 --no-progress
 lstm:
   model:
     code_size: 108
@@ -26,13 +26,14 @@ lstm:
   finetune_encoder: false
   encoder_learning_rate: 0.0001
   device: cpu
-  collision_weight: 5.0
+  collision_weight: 10.0
   collision_margin: 0.02
-  collision_samples: 8
+  collision_samples: 16
   score_weight: 0.01
   extra_goal_steps: 2
   val_fraction: 0.05
   val_max_queries: 300
+  val_cross_queries: 2000
   blocking:
     occupied_threshold: 65
     unknown_is_obstacle: true
