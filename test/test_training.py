@@ -17,7 +17,6 @@ from lstm_planner_core.environments import (GOAL_REGION, START_REGION, Box,
                                             environment_from_obstacles, generate_environment)
 from lstm_planner_core.networks import CAE, CAEConfig, ConfigError, PathLSTM
 from lstm_planner_core.training import (CAETrainConfig, LSTMTrainConfig, _collision_term,
-                                        _epoch_order,
                                         clearance_field, load_recipe, lstm_loss, mirror_image,
                                         mirror_points, prepare_lstm_data, train_cae,
                                         train_lstm)
@@ -121,31 +120,13 @@ def test_cross_validation_queries_pair_held_out_starts_with_other_goals():
     assert all(np.array_equal(a[0], b[0]) for a, b in zip(again.val_free, crossed.val_free))
 
 
-def test_hard_maps_are_drawn_more_often():
-    data = prepare_lstm_data(fake_samples(n=40), tiny_cae_model(),
-                             tiny_config(mirror_augment=True))
-    n = data.paths.shape[0]
-    originals = data.map_index.numpy() % 2
-    uniform = _epoch_order(data, [0.9, 0.99], tiny_config(), torch.Generator().manual_seed(0))
-    assert sorted(uniform.tolist()) == list(range(n))          # off: each path once
-    hard = tiny_config(hard_map_weight=4.0)
-    drawn = _epoch_order(data, [0.9, 0.99], hard, torch.Generator().manual_seed(0))
-    assert drawn.shape == (n,)
-    share = (originals[drawn.numpy()] == 0).mean()     # map 0 collides 10x as often as map 1
-    # weights 1 + 4 * c / mean(c): 8.27 for map 0, 1.73 for map 1 (equal path counts)
-    assert share == pytest.approx(8.27 / 10.0, abs=0.08)
-    assert sorted(_epoch_order(data, [1.0, 1.0], hard, torch.Generator()).tolist()) == list(
-        range(n))                                      # nothing collides: each path once
-
-
 def test_train_lstm_writes_a_loadable_run_and_resumes_identically(tmp_path):
     samples = fake_samples(n=30)
     cae = tiny_cae_checkpoint()
     config = tiny_config(epochs=2, model=TINY_RESIDUAL, teacher_forcing_start=0.5,
                          teacher_forcing_epochs=2, feedback_noise_std=0.01,
                          mirror_augment=True, collision_weight=0.5, extra_goal_steps=1,
-                         lr_schedule="cosine", grad_clip=1.0, hard_map_weight=1.0,
-                         val_cross_queries=10)
+                         lr_schedule="cosine", grad_clip=1.0)
     full = train_lstm(samples, cae, config, tmp_path / "full", data_manifest="m1",
                       progress=False, command="test")
     assert len(full.history) == 2

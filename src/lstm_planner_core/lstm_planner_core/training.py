@@ -150,10 +150,6 @@ class LSTMTrainConfig:
             expert's node, which is also the one fed back while training).
         extra_goal_steps: train this many steps past each path's end with the goal as the
             target (0 in the paper), so that recall homes in on the goal and stops.
-        hard_map_weight: oversample the maps the validation finds hardest: from the second
-            epoch on, each epoch draws its paths (with replacement) with probability
-            proportional to ``1 + hard_map_weight * c_m / mean(c)``, ``c_m`` the map's held-out
-            collision rate in the previous epoch's validation (0 = every path once per epoch).
         val_fraction: share of each map's queries held out for validation.
         val_max_queries: at most this many held-out queries per map.
         val_cross_queries: per map, this many more validation queries that pair a held-out
@@ -188,7 +184,6 @@ class LSTMTrainConfig:
     collision_samples: int = 4
     score_weight: float = 0.01
     extra_goal_steps: int = 0
-    hard_map_weight: float = 0.0
     val_fraction: float = 0.05
     val_max_queries: int = 300
     val_cross_queries: int = 0
@@ -219,7 +214,7 @@ class LSTMTrainConfig:
             raise ConfigError(f"device must be cpu, cuda, cuda:N or auto, got {self.device!r}")
         for name in ("feedback_noise_std", "collision_weight", "collision_margin", "grad_clip",
                      "min_lr_factor", "teacher_forcing_epochs", "extra_goal_steps",
-                     "score_weight", "val_cross_queries", "hard_map_weight"):
+                     "score_weight", "val_cross_queries"):
             if getattr(self, name) < 0:
                 raise ConfigError(f"{name} must be >= 0, got {getattr(self, name)}")
 
@@ -813,12 +808,6 @@ def lstm_loss(lstm: PathLSTM, data: LSTMData, idx: torch.Tensor, config: LSTMTra
 
 
 def validate_lstm(model: PathModel, data: LSTMData, config: LSTMTrainConfig) -> dict[str, float]:
-    """Closed-loop figures on the held-out queries; see :func:`validate_lstm_per_map`."""
-    return validate_lstm_per_map(model, data, config)[0]
-
-
-def validate_lstm_per_map(model: PathModel, data: LSTMData, config: LSTMTrainConfig
-                          ) -> tuple[dict[str, float], np.ndarray]:
     """Closed-loop node error and collision-free rate on the held-out queries.
 
     ``val_node_error``: mean distance (network units) between the nodes recalled for the
@@ -826,8 +815,7 @@ def validate_lstm_per_map(model: PathModel, data: LSTMData, config: LSTMTrainCon
     (recall as deployed, goal joined) that touch no blocked cell of the full-resolution map;
     ``val_min_free_rate``: the worst map's collision-free rate; ``val_reached_rate``: share that
     came within the goal threshold. The rates are over ``data.val_free`` (the held-out pairs,
-    and the cross pairs of ``val_cross_queries``). Also returns each original map's
-    collision-free rate, float64 ``[maps]``.
+    and the cross pairs of ``val_cross_queries``).
     """
     from lstm_planner_core.evaluate import paths_free_world
     lstm = model.lstm.eval()
@@ -847,11 +835,10 @@ def validate_lstm_per_map(model: PathModel, data: LSTMData, config: LSTMTrainCon
         world = data.frames[m].net_to_world(res.paths)
         free.append(paths_free_world(data.occupancies[m], world, res.lengths, config.blocking))
         reached.append(res.reached_goal)
-    per_map = np.array([f.mean() for f in free], dtype=np.float64)
     return {"val_node_error": float(np.concatenate(errs).mean()),
             "val_free_rate": float(np.concatenate(free).mean()),
-            "val_min_free_rate": float(per_map.min()),
-            "val_reached_rate": float(np.concatenate(reached).mean())}, per_map
+            "val_min_free_rate": float(min(f.mean() for f in free)),
+            "val_reached_rate": float(np.concatenate(reached).mean())}
 
 
 def _data_to(data: LSTMData, device: torch.device) -> LSTMData:
@@ -881,22 +868,6 @@ def finetuned_cae_dict(cae: CAE, base: dict[str, Any], data_manifest: str) -> di
     out["metrics"] = {**dict(base.get("metrics", {})), "finetuned_with_lstm": True}
     out["data_manifest"] = data_manifest
     return out
-
-
-def _epoch_order(data: LSTMData, map_free_rates: Sequence[float] | None,
-                 config: LSTMTrainConfig, gen: torch.Generator) -> torch.Tensor:
-    """Indices of the epoch's training paths: a permutation, or with ``hard_map_weight`` and
-    the previous validation's per-map rates, a weighted draw (see the config)."""
-    n = data.paths.shape[0]
-    if config.hard_map_weight == 0 or map_free_rates is None:
-        return torch.randperm(n, generator=gen)
-    collide = 1.0 - np.asarray(map_free_rates, dtype=np.float64)
-    if not collide.any():
-        return torch.randperm(n, generator=gen)
-    map_weight = 1.0 + config.hard_map_weight * collide / collide.mean()
-    originals = data.map_index.cpu().numpy() % collide.size     # augmented copies: their map
-    weights = torch.from_numpy(map_weight[originals])
-    return torch.multinomial(weights, n, replacement=True, generator=gen)
 
 
 def _better(row: dict[str, float], best: dict[str, float]) -> bool:
@@ -955,14 +926,13 @@ def train_lstm(samples: Sequence[MapSamplesLike], cae_checkpoint: dict[str, Any]
     opt, sched = _optimizer_and_schedule(groups, config.learning_rate,
                                          config.epochs, config.lr_schedule, config.min_lr_factor)
     history, best, start_epoch = _restore(state, lstm, opt, sched)
-    map_free_rates = state["resume"].get("map_free_rates") if state is not None else None
     train_dict = train_config_to_dict(config)
     n = data.paths.shape[0]
     for epoch in range(start_epoch, config.epochs):
         lstm.train()
         gen = _epoch_generator(config.seed, epoch)
         tf_prob = config.teacher_forcing(epoch)
-        perm = _epoch_order(data, map_free_rates, config, gen)
+        perm = torch.randperm(n, generator=gen)
         sums: dict[str, float] = {}
         batches = 0
         bar = _progress(range(0, n, config.batch_size), progress,
@@ -987,16 +957,14 @@ def train_lstm(samples: Sequence[MapSamplesLike], cae_checkpoint: dict[str, Any]
                           provenance=Provenance())
         row = {"epoch": epoch + 1, "lr": lr, "teacher_forcing": tf_prob}
         row.update({f"train_{k}": v / max(batches, 1) for k, v in sums.items()})
-        figures, per_map = validate_lstm_per_map(model, data, config)
-        map_free_rates = per_map.tolist()
-        row.update(figures)
+        row.update(validate_lstm(model, data, config))
         history.append(row)
         is_best = _better(row, best)
         if is_best:
             best = dict(row)
         provenance = Provenance.now(train_dict, command)
         resume_state = {"optimizer": opt.state_dict(), "epoch": epoch, "history": history,
-                        "best": best, "map_free_rates": map_free_rates}
+                        "best": best}
         save_checkpoint(lstm_checkpoint_dict(lstm, cae_checkpoint, row, data_manifest,
                                              provenance, resume_state), out / LAST_FILE)
         if is_best:
