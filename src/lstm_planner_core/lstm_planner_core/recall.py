@@ -14,10 +14,11 @@ layer's gates (plus all constant biases) is computed once per map (:class:`MapCo
 goal's contribution to the path branch once per query. What is left per step is one fused
 matrix product per LSTM layer and a dozen element-wise ops. Measured on the 2-core dev
 machine, paper-size network (2 x 120), one thread: numpy ~31 us per step (~10 us of it the two
-matrix-vector products, the rest numpy's per-call overhead), 0.34 ms for the shipped 12-node
-model's 11 steps, ~68 us per query in batches of 1000; the C kernel ~8 us per step (it streams
-the 0.9 MB of weights from cache once per step, for up to 16 queries at a time), ~0.1 ms for
-11 steps, ~49 us per query in batches. ~1.4 ms per map context. For a process that recalls
+matrix-vector products, the rest numpy's per-call overhead), 0.34 ms for 11 steps, ~68 us per
+query in batches of 1000; the C kernel ~8 us per step (it streams the 0.9 MB of weights from
+cache once per step, for up to 16 queries at a time), ~0.12 ms for the shipped 8-node model's
+7 steps with the Python around it, ~3.7 us per query-step in batches (26 us for 7 steps).
+~1.5 ms per map context. For a process that recalls
 single queries, run torch with one thread and preferably ``OPENBLAS_NUM_THREADS=1`` (threaded
 BLAS only contends on such tiny products; the CAE encode took ~100 ms with 2 torch threads on
 a loaded machine vs ~1 ms).
