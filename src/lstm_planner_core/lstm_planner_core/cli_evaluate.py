@@ -53,8 +53,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                             "joining the goal (default: it is replaced by the goal, as the "
                             "planner does; kept, it can lie past the goal)")
         p.add_argument("--threads", type=int, default=1,
-                       help="threads of the CAE (torch) and of batched recall (1 is fastest on "
-                            "a shared machine; the paths do not depend on it)")
+                       help="threads of batched recall (the paths do not depend on it); the "
+                            "CAE (torch, once per map) runs on one thread either way")
 
     t3 = sub.add_parser("table3", help="success rate per trained map (Table 3)",
                         formatter_class=argparse.ArgumentDefaultsHelpFormatter)
@@ -116,7 +116,9 @@ def _setup(args: argparse.Namespace) -> tuple[Any, list[Any]]:
     from lstm_planner_core.recall import Recaller, model_recall_config
     if args.threads < 1:
         raise UserError("--threads must be >= 1")
-    torch.set_num_threads(args.threads)
+    # One torch thread whatever --threads: torch's idle OpenMP workers spin on the cores the
+    # recall threads need (measured: 2 torch threads made 2 recall threads no faster than 1).
+    torch.set_num_threads(1)
     model = load_model(args.model)
     config = model_recall_config(model, goal_threshold=args.goal_threshold,
                                  max_steps=args.max_steps,

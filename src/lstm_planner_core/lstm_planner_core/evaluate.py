@@ -12,6 +12,7 @@ is reported (:func:`success_summary`: minimum, median and mean per-map success).
 from __future__ import annotations
 
 import csv
+import math
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -390,9 +391,11 @@ def measure_latency(recaller: Recaller, occupancy: OccupancyMap, queries: int = 
         times.append(time.perf_counter() - t)
         steps.append(res.steps)
     times_ms = np.asarray(times) * 1e3
-    t = time.perf_counter()
-    recaller.recall_batch(s_net[:batch_size], g_net[:batch_size], contexts=ctx)
-    batch_s = time.perf_counter() - t
+    batch_s = math.inf
+    for _ in range(3):          # the best of 3, as timeit: one call is only tens of ms
+        t = time.perf_counter()
+        recaller.recall_batch(s_net[:batch_size], g_net[:batch_size], contexts=ctx)
+        batch_s = min(batch_s, time.perf_counter() - t)
     med = float(np.median(times_ms))
     mean_steps = float(np.mean(steps))
     return LatencyResult(context_ms=context_ms, single_ms_median=med,
