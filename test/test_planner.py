@@ -443,3 +443,11 @@ def test_batched_endpoint_pinning_equals_pinning_one_by_one():
             assert np.array_equal(pinned, want, equal_nan=True)
             assert np.array_equal(pinned[0], s) and np.array_equal(pinned[-1], g)
     assert np.array_equal(paths[0][0], starts[0] + 1e-12)   # the proposals are not modified
+
+
+def test_any_collision_per_path_in_one_reduction():
+    from lstm_planner_core.planner import _any_per_path
+    verdicts = [np.array([False]), np.array([False, True, False]), np.array([True]),
+                np.zeros(5, bool), np.array([False, False, True])]
+    assert _any_per_path(verdicts) == [bool(v.any()) for v in verdicts]
+    assert _any_per_path([]) == []

@@ -536,7 +536,9 @@ class LearnedPlanner:
                                    f"{len(todo)} queries")
         pinned = dict(zip(todo, _pin_endpoints_many(
             proposals, [queries[i].start_m for i in todo], [queries[i].goal_m for i in todo])))
-        bad_of = dict(zip(todo, context.segments_blocked_many([pinned[i] for i in todo])))
+        verdicts = context.segments_blocked_many([pinned[i] for i in todo])
+        bad_of = dict(zip(todo, verdicts))
+        collides_of = dict(zip(todo, _any_per_path(verdicts)))
         shared_s = (time.perf_counter() - t0) / n
         results: list[PlanResult] = []
         for i, query in enumerate(queries):
@@ -545,7 +547,7 @@ class LearnedPlanner:
                 continue
             t_query = time.perf_counter()
             result = self._finish(context, query.start_m, query.goal_m, pinned[i], bad_of[i],
-                                  repair)
+                                  collides_of[i], repair)
             results.append(_with_time(result, shared_s + time.perf_counter() - t_query))
         return results
 
@@ -631,10 +633,10 @@ class LearnedPlanner:
         return _Query(points[0], points[1])
 
     def _finish(self, context: MapContext, start_m: np.ndarray, goal_m: np.ndarray,
-                path: np.ndarray, bad: np.ndarray, repair: bool) -> PlanResult:
-        """Given the pinned proposal and its checked segments, repair / fall back as needed;
-        check the result last."""
-        if not bad.any():
+                path: np.ndarray, bad: np.ndarray, collides: bool, repair: bool) -> PlanResult:
+        """Given the pinned proposal, its checked segments and whether any collides, repair /
+        fall back as needed; check the result last."""
+        if not collides:
             if not self.config.shortcut_network:
                 # This very array was just checked: that check is the last one.
                 return PlanResult(PlanStatus.SUCCESS, path_m=path, source=PathSource.NETWORK)
@@ -731,6 +733,15 @@ def _pin_endpoints(path: Any, start_m: np.ndarray, goal_m: np.ndarray) -> np.nda
     else:
         nodes = np.concatenate([nodes, goal_m[None]], axis=0)
     return nodes
+
+
+def _any_per_path(verdicts: Sequence[np.ndarray]) -> list[bool]:
+    """Whether any segment collides, per path (bool ``[T_i - 1]`` each, T_i >= 2): one
+    vectorised reduction instead of one ``ndarray.any`` (~1 us) per path."""
+    if not verdicts:
+        return []
+    offsets = np.cumsum([0] + [v.size for v in verdicts[:-1]])
+    return np.logical_or.reduceat(np.concatenate(verdicts), offsets).tolist()
 
 
 def _pin_endpoints_many(paths: Sequence[Any], starts_m: Sequence[np.ndarray],
