@@ -2,7 +2,10 @@
 # Run the whole pipeline with scripts/train_general.sh (maps -> dataset -> CAE -> LSTM ->
 # evaluation -> models/general with its card). Built on improved.yaml; the additions are marked
 # "general". STATUS: written and smoke-tested on a toy scale on the CPU; the full-size run is
-# still to be made, so the numbers below (epochs, batch, learning rates) are a first plan.
+# still to be made, so the numbers below (epochs, batch, learning rates) are a first plan. The
+# lines marked "from models/paper" carry over what made the paper-protocol model (two
+# hypotheses, 16 hinge samples per segment, epoch selection on more queries); not yet tried on
+# the general data.
 name: general
 description: >
   improved.yaml plus: the varied map generator (3-12 obstacles of rectangles, L and T shapes,
@@ -38,6 +41,7 @@ lstm:
     bias: true                    # deviation
     init_range: 0.1
     output_mode: residual         # deviation
+    hypotheses: 2                 # from models/paper (Table 3 worst map 92.6 -> 96.0%)
   epochs: 60
   batch_size: 1000                # general: 8x the paths per epoch; larger batches
   learning_rate: 0.003
@@ -55,10 +59,11 @@ lstm:
   device: auto                    # cuda when available, else cpu
   collision_weight: 1.0           # deviation: collision-aware hinge term
   collision_margin: 0.02
-  collision_samples: 4
+  collision_samples: 16           # from models/paper (long segments: 8 could step over a wall)
   extra_goal_steps: 2             # deviation
   val_fraction: 0.05
   val_max_queries: 40             # general: hundreds of maps are validated every epoch
+  val_cross_queries: 100          # from models/paper: select the epoch on more queries
   recall:
     goal_threshold: 0.05
     max_steps: 60                 # general: anywhere paths can cross the whole map
