@@ -19,6 +19,8 @@ Result (session 5, 2 CPU cores, 30 epochs each, one torch thread, ~37 min per ru
     patch   unseen, anywhere (mean / median / min)   unseen, Cs -> Cg (mean / median / min)
     none    45.8 / 45.5 / 23.3 %                      14.9 / 0.0 / 0.0 %
     9 x 9   65.8 / 68.8 / 37.7 %                      32.4 / 19.2 / 0.0 %
+    15 x 15 70.8 / 71.7 / 44.0 %                      42.3 / 34.0 / 0.0 %
+(15 x 15 ran alone on a core: 10 min.)
 """
 import json
 import sys
