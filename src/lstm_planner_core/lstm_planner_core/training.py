@@ -973,7 +973,8 @@ def train_lstm(samples: Sequence[MapSamplesLike], cae_checkpoint: dict[str, Any]
         write_learning_curve(history, out, "path LSTM",
                              [("loss", ("train_node_mse", "train_collision")),
                               ("node error", ("val_node_error",)),
-                              ("rate", ("val_free_rate", "val_min_free_rate", "val_reached_rate"))],
+                              ("rate", ("val_free_rate", "val_min_free_rate",
+                                        "val_reached_rate"))],
                              png=_plot_now(epoch, config.epochs, config.plot_every))
         if log_epochs:
             print(f"lstm epoch {epoch + 1}: " + " ".join(

@@ -79,7 +79,7 @@ static void tanh_inplace(float *v, int n)
 typedef float chunk_t __attribute__((vector_size(CHUNK * sizeof(float))));
 
 static inline __attribute__((always_inline)) void
-matvec_tile(const float *restrict w, int n_in, int stride, const float *restrict xt,
+matvec_tile(const float *restrict w, int n_in, const float *restrict xt,
             const float *restrict init, int init_stride, float *restrict out,
             int out_stride, int jc, const int nr, const int nc)
 {
@@ -87,7 +87,7 @@ matvec_tile(const float *restrict w, int n_in, int stride, const float *restrict
     for (int r = 0; r < nr; ++r)
         for (int c = 0; c < nc; ++c)
             memcpy(&acc[r][c], init + (size_t)r * init_stride + jc + c * CHUNK, sizeof(chunk_t));
-    const float *w0 = w + (size_t)(jc / CHUNK) * n_in * CHUNK;   /* packed, see below */
+    const float *w0 = w + (size_t)(jc / CHUNK) * n_in * CHUNK;   /* packed, see above */
     for (int k = 0; k < n_in; ++k) {
         for (int c = 0; c < nc; ++c) {
             chunk_t wc;
@@ -108,9 +108,9 @@ block_matvec_rows(const float *restrict w, int n_in, int stride, const float *re
 {
     int jc = 0;
     for (; jc + nc * CHUNK <= stride; jc += nc * CHUNK)
-        matvec_tile(w, n_in, stride, xt, init, init_stride, out, out_stride, jc, nr, nc);
+        matvec_tile(w, n_in, xt, init, init_stride, out, out_stride, jc, nr, nc);
     for (; jc < stride; jc += CHUNK)
-        matvec_tile(w, n_in, stride, xt, init, init_stride, out, out_stride, jc, nr, 1);
+        matvec_tile(w, n_in, xt, init, init_stride, out, out_stride, jc, nr, 1);
 }
 
 #define MATVEC_CASE(n, c) \
@@ -191,6 +191,21 @@ static void slot_load(Block *b, const Net *net, int r, int64_t q, const float *g
     b->step[r] = 0;
 }
 
+/* The next query to run: queries already at their goal are finished on the way (0 steps,
+ * reached); returns -1 when none is left. */
+static int64_t take_next(int64_t *next, int64_t batch, const uint8_t *active,
+                         int32_t max_steps, int64_t *steps, uint8_t *reached)
+{
+    for (; *next < batch; ++*next) {
+        const int64_t q = *next;
+        steps[q] = active[q] ? max_steps : 0;
+        reached[q] = !active[q];
+        if (active[q])
+            return (*next)++;
+    }
+    return -1;
+}
+
 /* Move slot src's whole state to slot dst. */
 static void slot_move(Block *b, int dst, int src)
 {
@@ -256,12 +271,11 @@ int lp_recall(const Net *net, int64_t batch, const float *gate_const, int64_t gc
     int64_t next = 0;   /* the next query to start */
     int nr = 0;         /* live slots: 0 .. nr - 1 */
     for (;;) {
-        while (nr < ROWS && next < batch) {   /* fill the free slots */
-            const int64_t q = next++;
-            steps[q] = active[q] ? max_steps : 0;
-            reached[q] = !active[q];
-            if (active[q])
-                slot_load(&blk, net, nr++, q, gate_const, gc_stride, starts, goals);
+        while (nr < ROWS) {   /* fill the free slots */
+            const int64_t q = take_next(&next, batch, active, max_steps, steps, reached);
+            if (q < 0)
+                break;
+            slot_load(&blk, net, nr++, q, gate_const, gc_stride, starts, goals);
         }
         if (nr == 0)
             break;
@@ -337,15 +351,9 @@ int lp_recall(const Net *net, int64_t batch, const float *gate_const, int64_t gc
         for (int r = nr - 1; r >= 0; --r) {
             if (!done[r])
                 continue;
-            while (next < batch && !active[next]) {   /* at the goal already: not run */
-                steps[next] = 0;
-                reached[next] = 1;
-                ++next;
-            }
-            if (next < batch) {
-                steps[next] = max_steps;
-                reached[next] = 0;
-                slot_load(&blk, net, r, next++, gate_const, gc_stride, starts, goals);
+            const int64_t q = take_next(&next, batch, active, max_steps, steps, reached);
+            if (q >= 0) {
+                slot_load(&blk, net, r, q, gate_const, gc_stride, starts, goals);
             } else {
                 if (r != nr - 1)
                     slot_move(&blk, r, nr - 1);
