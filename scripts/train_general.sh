@@ -4,8 +4,9 @@
 #   scripts/train_general.sh            # run (or continue) the whole pipeline
 #
 #   1 maps      MAPS varied-generator maps (seeds MAP_SEED..)          -> $DATA/maps
-#   2 dataset   PAIRS start/goal pairs per map, anywhere in free space,
-#               shortest_clearance teacher, resampled to NODES nodes   -> $DATA/dataset
+#   2 dataset   PAIRS start/goal pairs per map (SAMPLING: mixed = half Cs -> Cg, half
+#               anywhere in free space), shortest_clearance teacher, resampled to NODES
+#               nodes                                                  -> $DATA/dataset
 #   3 cae       train the CAE on varied images (recipe's cae section)  -> $WORK/cae
 #   4 lstm      train the LSTM (dihedral augmentation, device auto)    -> $WORK/lstm
 #   5 evaluate  unseen maps, paper and varied generator, Cs -> Cg and anywhere (per-map min,
@@ -16,7 +17,7 @@
 # Interrupted? Run it again: finished steps are skipped ($WORK/.done/<step>), the dataset build
 # and both trainings continue where they stopped (dataset manifest, last.pt). To redo a step,
 # delete its marker. Settings (environment variables, defaults in brackets):
-#   MAPS [1000] PAIRS [300] NODES [32] FILTER [vertices] MAP_SEED [100000]
+#   MAPS [1000] PAIRS [100] SAMPLING [mixed] NODES [32] FILTER [resample] MAP_SEED [100000]
 #   WORKERS [0 = all cores]
 #   RECIPE [models/configs/general.yaml] THREADS [all cores] NICE [10]
 #   CAE_IMAGES, CAE_EPOCHS, LSTM_EPOCHS [the recipe's]   (smoke tests: make them tiny)
@@ -28,8 +29,8 @@ set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$root"
 
-MAPS="${MAPS:-1000}" PAIRS="${PAIRS:-300}" NODES="${NODES:-32}" MAP_SEED="${MAP_SEED:-100000}"
-FILTER="${FILTER:-vertices}"
+MAPS="${MAPS:-1000}" PAIRS="${PAIRS:-100}" NODES="${NODES:-32}" MAP_SEED="${MAP_SEED:-100000}"
+FILTER="${FILTER:-resample}" SAMPLING="${SAMPLING:-mixed}"
 WORKERS="${WORKERS:-0}" RECIPE="${RECIPE:-models/configs/general.yaml}"
 THREADS="${THREADS:-$(nproc)}" NICE="${NICE:-10}"
 CAE_IMAGES="${CAE_IMAGES:-}" CAE_EPOCHS="${CAE_EPOCHS:-}" LSTM_EPOCHS="${LSTM_EPOCHS:-}"
@@ -89,6 +90,11 @@ evaluate() {  # evaluate MODEL OUT_ROOT
     --out "$out/table3_paper_maps"
 }
 
+command="MAPS=$MAPS PAIRS=$PAIRS SAMPLING=$SAMPLING NODES=$NODES FILTER=$FILTER"
+command+=" MAP_SEED=$MAP_SEED${CAE_IMAGES:+ CAE_IMAGES=$CAE_IMAGES}"
+command+="${CAE_EPOCHS:+ CAE_EPOCHS=$CAE_EPOCHS}${LSTM_EPOCHS:+ LSTM_EPOCHS=$LSTM_EPOCHS}"
+command+=" scripts/train_general.sh"
+
 ship() {
   mkdir -p "$OUT_MODEL"
   cp "$WORK/lstm/model.pt" "$OUT_MODEL/model.pt"
@@ -102,15 +108,16 @@ ship() {
     'PYTHONPATH="$0/src/lstm_planner_core${PYTHONPATH:+:$PYTHONPATH}" exec python "$@"' \
     "$root" scripts/general_model_card.py --work "$WORK" --model "$OUT_MODEL" \
     --baseline "$BASELINE" --data "$DATA/dataset" --recipe "$RECIPE" \
-    --command "MAPS=$MAPS PAIRS=$PAIRS NODES=$NODES FILTER=$FILTER MAP_SEED=$MAP_SEED scripts/train_general.sh"
+    --command "$command"
 }
 
-echo "== train_general $(date -u +%FT%TZ): MAPS=$MAPS PAIRS=$PAIRS NODES=$NODES FILTER=$FILTER" \
+echo "== train_general $(date -u +%FT%TZ): MAPS=$MAPS PAIRS=$PAIRS SAMPLING=$SAMPLING" \
+  "NODES=$NODES FILTER=$FILTER" \
   "RECIPE=$RECIPE WORK=$WORK DATA=$DATA OUT_MODEL=$OUT_MODEL" | tee -a "$log"
 step maps lp maps generate --out "$DATA/maps" --count "$MAPS" --seed "$MAP_SEED" \
   --preset varied --quiet
 step dataset lp dataset build --out "$DATA/dataset" --maps "$DATA/maps" --pairs "$PAIRS" \
-  --sampling anywhere --teacher shortest_clearance --filter "$FILTER" --nodes "$NODES" \
+  --sampling "$SAMPLING" --teacher shortest_clearance --filter "$FILTER" --nodes "$NODES" \
   --workers "$WORKERS" --no-progress
 step cae train_cae
 step lstm train_lstm

@@ -15,7 +15,9 @@ import pytest
 from lstm_planner_core.collision import path_is_free_m
 from lstm_planner_core.dataset import (MANIFEST_NAME, DatasetConfig, DatasetError,
                                        build_dataset, load_dataset, manifest_hash, mode_filter,
-                                       resample_keep_vertices, resample_path, shard_name)
+                                       resample_keep_vertices, resample_path, sample_pairs,
+                                       shard_name)
+from lstm_planner_core.environments import GOAL_REGION, START_REGION
 from lstm_planner_core.expert import ExpertConfig, Teacher
 from lstm_planner_core.map_io import load_map
 from lstm_planner_core.occupancy_map import OccupancyMap
@@ -201,6 +203,21 @@ def test_paper_sampling_needs_a_map_covering_cs_and_cg(tmp_path):
     occ = OccupancyMap(np.zeros((20, 20), dtype=np.int8), 0.05, (5.0, 5.0))
     with pytest.raises(DatasetError, match="Cs and Cg"):
         build_dataset(tmp_path / "x", SMALL, maps=[occ], show_progress_bar=False)
+
+
+def test_mixed_sampling_draws_half_cs_to_cg_and_half_anywhere():
+    occ = OccupancyMap(np.zeros((100, 100), dtype=np.int8), 0.02, (-1.0, -1.0))
+    blocked = occ.blocked()
+    starts, goals = sample_pairs(occ, blocked, 41, "mixed", np.random.default_rng(0), 0.2)
+    assert starts.shape == goals.shape == (41, 2)
+    def inside(box, points):
+        return ((points[:, 0] >= box.x_min) & (points[:, 0] <= box.x_max)
+                & (points[:, 1] >= box.y_min) & (points[:, 1] <= box.y_max))
+
+    in_cs, in_cg = inside(START_REGION, starts), inside(GOAL_REGION, goals)
+    assert all(in_cs[:20]) and all(in_cg[:20])                  # the first half: Cs -> Cg
+    assert not all(in_cs[20:]) and not all(in_cg[20:])         # the rest: anywhere
+    assert (np.linalg.norm(starts[20:] - goals[20:], axis=1) >= 0.2).all()
 
 
 # ---------------------------------------------------------------------- interruption

@@ -29,6 +29,10 @@ CONFIGS = [
     dataclasses.replace(TINY_LSTM, hidden_size=10, num_layers=3, path_hidden=7,
                         branch_activation="sigmoid", hypotheses=2),
     dataclasses.replace(TINY_RESIDUAL, branch_activation="linear"),
+    # the local view: its branch padded (20 -> 32), and a one-layer net (the head reads the
+    # hidden state after a path + view input)
+    dataclasses.replace(TINY_RESIDUAL, patch_size=5, patch_hidden=20),
+    dataclasses.replace(TINY_LSTM, num_layers=1, patch_size=3, patch_hidden=16, hypotheses=2),
 ]
 
 
@@ -46,6 +50,7 @@ def test_native_recall_matches_numpy_and_torch(config):
     fast = Recaller(model, dataclasses.replace(recall, engine="native"))
     assert (ref.engine, fast.engine) == ("numpy", "native")
     image, starts, goals = _queries(21, seed=1)    # 21: a full block of 16 and a partial one
+    starts[:3] = [[-1.0, -1.0], [0.999, 0.0], [0.0, 1.3]]   # views over the border
     ctx = ref.context(image)
     a = ref.recall_batch(starts, goals, contexts=ctx)
     b = fast.recall_batch(starts, goals, contexts=ctx)
@@ -54,11 +59,12 @@ def test_native_recall_matches_numpy_and_torch(config):
     with torch.no_grad():
         code = model.cae.encode(torch.from_numpy(image)).expand(21, -1)
         torch_nodes = model.lstm.rollout(code, torch.tensor(starts, dtype=torch.float32),
-                                         torch.tensor(goals, dtype=torch.float32), 10).numpy()
+                                         torch.tensor(goals, dtype=torch.float32), 10,
+                                         images=torch.from_numpy(image)[None]).numpy()
     np.testing.assert_allclose(b.paths[:, 1:11], torch_nodes, atol=2e-5)
 
 
-@pytest.mark.parametrize("config", [TINY_RESIDUAL, CONFIGS[4]])
+@pytest.mark.parametrize("config", [TINY_RESIDUAL, CONFIGS[4], CONFIGS[6]])
 def test_native_batch_equals_single_bit_for_bit(config):
     model = random_model(config, seed=3)
     recaller = Recaller(model, RecallConfig(goal_threshold=0.2, max_steps=15, engine="native"))

@@ -109,7 +109,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                             "(default rrt_paper)")
     build.add_argument("--sampling", choices=PAIR_SAMPLINGS, default="paper",
                        help="paper = start in Cs [-1,-0.5]x[0.5,1], goal in Cg "
-                            "[0.5,1]x[-1,-0.5]; anywhere = any free points (default paper)")
+                            "[0.5,1]x[-1,-0.5]; anywhere = any free points; mixed = half of each "
+                            "map's pairs paper, half anywhere (default paper)")
     build.add_argument("--filter", choices=NODE_FILTERS, default="mode",
                        help="mode = keep paths with the most common node count (the paper); "
                             "resample = resample every path by arc length to --nodes nodes; "

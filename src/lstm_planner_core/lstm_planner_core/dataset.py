@@ -71,7 +71,7 @@ from lstm_planner_core.occupancy_map import BlockingConfig, OccupancyMap
 
 FORMAT_VERSION = 1
 MANIFEST_NAME = "manifest.json"
-PAIR_SAMPLINGS = ("paper", "anywhere")
+PAIR_SAMPLINGS = ("paper", "anywhere", "mixed")
 NODE_FILTERS = ("mode", "resample", "vertices")
 # Progress messages from workers are sent every this many pairs.
 _PROGRESS_EVERY = 25
@@ -90,7 +90,8 @@ class DatasetConfig:
     Attributes:
         pairs_per_map: start/goal pairs planned per map (> 0).
         expert: the expert planner's settings (teacher, time cap, clearance...).
-        pair_sampling: ``paper`` (start in Cs, goal in Cg) or ``anywhere`` (free points).
+        pair_sampling: ``paper`` (start in Cs, goal in Cg), ``anywhere`` (free points) or
+            ``mixed`` (the first half of each map's pairs ``paper``, the rest ``anywhere``).
         node_filter: ``mode`` (keep the modal node count), ``resample`` (arc length) or
             ``vertices`` (every expert vertex kept, extra nodes on the longest segments).
         resample_nodes: node count T of ``resample`` and ``vertices`` (>= 2).
@@ -276,11 +277,18 @@ def sample_pairs(occupancy: OccupancyMap, blocked: np.ndarray, count: int, sampl
     """``count`` start/goal pairs (float64 ``[count, 2]`` each, m) with free endpoints.
 
     ``paper`` draws starts in Cs and goals in Cg (the map must cover them); ``anywhere`` draws
-    both anywhere in the map and redraws pairs closer than ``min_distance_m``.
+    both anywhere in the map and redraws pairs closer than ``min_distance_m``; ``mixed``: the
+    first ``count // 2`` pairs ``paper``, the rest ``anywhere``.
 
     Raises:
         DatasetError: the regions do not lie in the map, or too few free points were found.
     """
+    if sampling == "mixed":
+        half = count // 2
+        paper = sample_pairs(occupancy, blocked, half, "paper", rng)
+        anywhere = sample_pairs(occupancy, blocked, count - half, "anywhere", rng,
+                                min_distance_m)
+        return np.concatenate([paper[0], anywhere[0]]), np.concatenate([paper[1], anywhere[1]])
     x_min, x_max, y_min, y_max = occupancy.extent_m
     extent = Box(x_min, y_min, x_max, y_max)
     if sampling == "paper":

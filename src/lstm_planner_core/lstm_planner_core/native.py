@@ -46,8 +46,8 @@ _P = ctypes.c_void_p
 _I64 = ctypes.c_int64
 # The C API: name -> (restype, argtypes). Pointers are passed as addresses (ints).
 _API = {
-    "lp_recall": (ctypes.c_int, [_P, _I64, _P, _I64, _P, _P, _P, ctypes.c_int32,
-                                 ctypes.c_float, _P, _P, _P]),
+    "lp_recall": (ctypes.c_int, [_P, _I64, _P, _P, ctypes.c_int32, ctypes.c_float, _P, _P,
+                                 _P]),
     "lp_segments_blocked": (None, [_P, _I64, _P, _P, _P]),
     "lp_points_blocked": (None, [_P, _I64, _P, _P]),
 }

@@ -40,7 +40,18 @@ class Net(ctypes.Structure):
                 ("gate_stride", ctypes.c_int32), ("head_width", ctypes.c_int32),
                 ("path_prev_t", F32P), ("path_goal_t", F32P), ("path_b", F32P),
                 ("fused_t", F32P * _MAX_LAYERS), ("bias", F32P * _MAX_LAYERS),
-                ("head_t", F32P), ("head_b", F32P)]
+                ("head_t", F32P), ("head_b", F32P),
+                ("patch_size", ctypes.c_int32), ("patch_hidden", ctypes.c_int32),
+                ("patch_stride", ctypes.c_int32), ("patch_t", F32P), ("patch_b", F32P)]
+
+
+class Queries(ctypes.Structure):
+    """The C kernel's ``Queries``: one call's inputs (addresses into numpy arrays)."""
+
+    _fields_ = [("gate_const", ctypes.c_void_p), ("gc_stride", ctypes.c_int64),
+                ("starts", ctypes.c_void_p), ("goals", ctypes.c_void_p),
+                ("images", ctypes.c_void_p), ("image_index", ctypes.c_void_p),
+                ("image_size", ctypes.c_int32)]
 
 
 def _f32_ptr(a: np.ndarray | None):
@@ -98,11 +109,23 @@ class NativeEngine:
         self._arrays["head_t"] = _packed(f32(engine.head_t, head_pad))
         self._arrays["head_b"] = f32(head_b, head_pad)
         self._bias = [f32(b, pad) for b in engine.bias]
+        patch_stride = 0
+        if engine.patch_size:
+            patch_pad = -engine.patch_hidden % _CHUNK
+            patch_stride = engine.patch_hidden + patch_pad
+            patch_b = (engine.patch_b if engine.patch_b is not None
+                       else np.zeros(engine.patch_hidden, dtype=np.float32))
+            self._arrays["patch_t"] = _packed(f32(engine.patch_t, patch_pad))
+            self._arrays["patch_b"] = f32(patch_b, patch_pad)
         net = Net(hidden=h, path_hidden=engine.path_hidden, layers=len(self._fused),
                   hypotheses=engine.hypotheses, residual=int(engine.residual), act=act,
-                  gate_stride=self._stride, head_width=head_width)
-        for name in ("path_prev_t", "path_goal_t", "path_b", "head_t", "head_b"):
-            setattr(net, name, _f32_ptr(self._arrays[name]))
+                  gate_stride=self._stride, head_width=head_width,
+                  patch_size=engine.patch_size, patch_hidden=engine.patch_hidden,
+                  patch_stride=patch_stride)
+        for name in ("path_prev_t", "path_goal_t", "path_b", "head_t", "head_b", "patch_t",
+                     "patch_b"):
+            if name in self._arrays:
+                setattr(net, name, _f32_ptr(self._arrays[name]))
         for i, (w, b) in enumerate(zip(self._fused, self._bias)):
             net.fused_t[i], net.bias[i] = _f32_ptr(w), _f32_ptr(b)
         self._net = net
@@ -114,9 +137,12 @@ class NativeEngine:
         return self._engine.gate_const(codes)
 
     def run(self, gate_const: np.ndarray, starts: np.ndarray, goals: np.ndarray,
-            config: "RecallConfig") -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+            config: "RecallConfig", images: np.ndarray | None = None,
+            image_index: np.ndarray | None = None
+            ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """As :meth:`lstm_planner_core.recall._Engine.run`."""
         b = starts.shape[0]
+        image_size = images.shape[-1] if self._engine.patch_size else 0
         gc = np.asarray(gate_const, dtype=np.float32)
         if gc.shape[1] != self._stride:
             gc = np.pad(gc, [(0, 0), (0, self._stride - gc.shape[1])])
@@ -132,11 +158,16 @@ class NativeEngine:
 
         def part(lo: int, hi: int) -> int:
             # Row slices of C-contiguous arrays: the addresses of row lo.
+            queries = Queries(
+                gate_const=gc[lo if per_row else 0:].ctypes.data,
+                gc_stride=self._stride if per_row else 0, starts=s[lo:].ctypes.data,
+                goals=g[lo:].ctypes.data, image_size=image_size,
+                images=images.ctypes.data if image_size else None,
+                image_index=image_index[lo:].ctypes.data if image_size else None)
             return self._lib.lp_recall(
-                self._net_address, hi - lo, gc[lo if per_row else 0:].ctypes.data,
-                self._stride if per_row else 0, s[lo:].ctypes.data, g[lo:].ctypes.data,
-                active[lo:].ctypes.data, config.max_steps, config.goal_threshold ** 2,
-                nodes[lo:].ctypes.data, steps[lo:].ctypes.data, reached[lo:].ctypes.data)
+                self._net_address, hi - lo, ctypes.addressof(queries), active[lo:].ctypes.data,
+                config.max_steps, config.goal_threshold ** 2, nodes[lo:].ctypes.data,
+                steps[lo:].ctypes.data, reached[lo:].ctypes.data)
 
         # ctypes releases the GIL during the call, so threads run the parts in parallel. A
         # query's path does not depend on the other queries of its call (see the C file).

@@ -23,7 +23,10 @@ once per map (:mod:`lstm_planner_core.recall`).
 
 Deviations from the paper are config options: ``bias``, ``output_mode="residual"`` (predict the
 step from the previous node instead of the absolute node), ``hypotheses`` (K scored next-node
-proposals, recall follows the best; trained winner-takes-all), other activations, other sizes.
+proposals, recall follows the best; trained winner-takes-all), ``patch_size`` (a local view:
+the P x P cells of the map image around the previous node feed a third branch, so that the
+network sees where the obstacle edges near it are, which the one 108-number code of the whole
+map cannot say to the centimetre on a map it never saw), other activations, other sizes.
 """
 
 from __future__ import annotations
@@ -161,6 +164,10 @@ class PathLSTMConfig:
             output). With K > 1 the head also scores them, recall follows the best-scored one,
             and training is winner-takes-all: where the expert's route could pass an obstacle
             on either side, one hypothesis can learn each side instead of their average.
+        patch_size: edge P (cells, odd) of the local view: the P x P cells of the map image
+            centred on the previous node's cell (:func:`local_patches`) feed a third branch
+            of ``patch_hidden`` units into the first LSTM layer; 0 (the paper): no local view.
+        patch_hidden: units of the local view's branch (64).
     """
 
     code_size: int = CODE_SIZE
@@ -173,12 +180,16 @@ class PathLSTMConfig:
     init_range: float = 0.1
     output_mode: str = "absolute"
     hypotheses: int = 1
+    patch_size: int = 0
+    patch_hidden: int = 64
 
     def __post_init__(self) -> None:
         for name in ("code_size", "code_hidden", "path_hidden", "hidden_size", "num_layers",
-                     "hypotheses"):
+                     "hypotheses", "patch_hidden"):
             if getattr(self, name) < 1:
                 raise ConfigError(f"{name} must be >= 1, got {getattr(self, name)}")
+        if self.patch_size < 0 or (self.patch_size and self.patch_size % 2 == 0):
+            raise ConfigError(f"patch_size must be 0 or odd, got {self.patch_size}")
         _check_choice("branch_activation", self.branch_activation, _ACTIVATIONS)
         _check_choice("output_mode", self.output_mode, _OUTPUT_MODES)
         if self.init_range < 0:
@@ -278,8 +289,12 @@ class PathLSTM(nn.Module):
         self.code_branch = nn.Linear(config.code_size, config.code_hidden, bias=config.bias)
         self.path_branch = nn.Linear(2 * POINT_DIM, config.path_hidden, bias=config.bias)
         self.branch_act = _activation(config.branch_activation)
-        sizes = [config.code_hidden + config.path_hidden] + [config.hidden_size] * (
-            config.num_layers - 1)
+        first_in = config.code_hidden + config.path_hidden
+        if config.patch_size:
+            self.patch_branch = nn.Linear(config.patch_size ** 2, config.patch_hidden,
+                                          bias=config.bias)
+            first_in += config.patch_hidden
+        sizes = [first_in] + [config.hidden_size] * (config.num_layers - 1)
         self.cells = nn.ModuleList(
             nn.LSTMCell(size, config.hidden_size, bias=config.bias) for size in sizes)
         k = config.hypotheses
@@ -301,7 +316,8 @@ class PathLSTM(nn.Module):
         return LSTMState(h=list(zeros), c=[z.clone() for z in zeros])
 
     def step(self, code_feat: torch.Tensor, prev: torch.Tensor, goal: torch.Tensor,
-             state: LSTMState) -> tuple[torch.Tensor, LSTMState]:
+             state: LSTMState, images: torch.Tensor | None = None,
+             image_index: torch.Tensor | None = None) -> tuple[torch.Tensor, LSTMState]:
         """One recall step.
 
         Args:
@@ -309,20 +325,30 @@ class PathLSTM(nn.Module):
             prev: ``[B, 2]`` previous node (the start at the first step).
             goal: ``[B, 2]`` goal.
             state: the state after the previous step.
+            images, image_index: the map images of the local view (required when
+                ``patch_size > 0``), as :func:`local_patches` takes them.
 
         Returns:
             The next node ``[B, 2]`` (the best-scored hypothesis) and the new state.
         """
-        points, scores, state = self.step_hypotheses(code_feat, prev, goal, state)
+        points, scores, state = self.step_hypotheses(code_feat, prev, goal, state, images,
+                                                     image_index)
         return _pick(points, _best(scores)), state
 
     def step_hypotheses(self, code_feat: torch.Tensor, prev: torch.Tensor, goal: torch.Tensor,
-                        state: LSTMState
+                        state: LSTMState, images: torch.Tensor | None = None,
+                        image_index: torch.Tensor | None = None
                         ) -> tuple[torch.Tensor, torch.Tensor | None, LSTMState]:
         """One step's hypotheses ``[B, K, 2]``, their scores ``[B, K]`` (None for K = 1) and
         the new state; arguments as :meth:`step`."""
         path_feat = self.branch_act(self.path_branch(torch.cat([prev, goal], dim=1)))
         x = torch.cat([code_feat, path_feat], dim=1)
+        if self.config.patch_size:
+            if images is None:
+                raise ValueError(f"this network looks at the map around each node "
+                                 f"(patch_size {self.config.patch_size}): give the images")
+            patch = local_patches(images, prev, self.config.patch_size, image_index)
+            x = torch.cat([x, self.branch_act(self.patch_branch(patch))], dim=1)
         h_new, c_new = [], []
         for layer, cell in enumerate(self.cells):
             h, c = cell(x, (state.h[layer], state.c[layer]))
@@ -341,7 +367,8 @@ class PathLSTM(nn.Module):
                 steps: int, teacher: torch.Tensor | None = None,
                 teacher_mask: torch.Tensor | None = None,
                 feedback_noise: torch.Tensor | None = None,
-                detach_feedback: bool = False) -> torch.Tensor:
+                detach_feedback: bool = False, images: torch.Tensor | None = None,
+                image_index: torch.Tensor | None = None) -> torch.Tensor:
         """Recall ``steps`` nodes per query, feeding each output back as the next input.
 
         Args:
@@ -356,12 +383,15 @@ class PathLSTM(nn.Module):
             feedback_noise: optional ``[B, steps, 2]`` added to each fed-back node.
             detach_feedback: cut the gradient through the fed-back node (default: full BPTT
                 through the closed loop, as the paper).
+            images, image_index: the map images of the local view (required when
+                ``patch_size > 0``), as :func:`local_patches` takes them.
 
         Returns:
             Recalled nodes ``[B, steps, 2]`` (the best-scored hypothesis of each step).
         """
         return self.rollout_hypotheses(codes, starts, goals, steps, teacher, teacher_mask,
-                                       feedback_noise, detach_feedback)[0]
+                                       feedback_noise, detach_feedback, images=images,
+                                       image_index=image_index)[0]
 
     def rollout_hypotheses(self, codes: torch.Tensor, starts: torch.Tensor,
                            goals: torch.Tensor, steps: int,
@@ -369,7 +399,9 @@ class PathLSTM(nn.Module):
                            teacher_mask: torch.Tensor | None = None,
                            feedback_noise: torch.Tensor | None = None,
                            detach_feedback: bool = False,
-                           choose_by: torch.Tensor | None = None
+                           choose_by: torch.Tensor | None = None,
+                           images: torch.Tensor | None = None,
+                           image_index: torch.Tensor | None = None
                            ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor | None]:
         """:meth:`rollout` with every step's hypotheses.
 
@@ -388,7 +420,8 @@ class PathLSTM(nn.Module):
         prev = starts
         outs, all_points, all_scores = [], [], []
         for k in range(steps):
-            points, scores, state = self.step_hypotheses(code_feat, prev, goals, state)
+            points, scores, state = self.step_hypotheses(code_feat, prev, goals, state, images,
+                                                         image_index)
             if choose_by is not None:
                 which = nearest_hypothesis(points, choose_by[:, k])
             else:
@@ -404,6 +437,47 @@ class PathLSTM(nn.Module):
                 prev = prev + feedback_noise[:, k]
         scores_out = None if all_scores[0] is None else torch.stack(all_scores, dim=1)
         return torch.stack(outs, dim=1), torch.stack(all_points, dim=1), scores_out
+
+
+def local_patches(images: torch.Tensor, points: torch.Tensor, size: int,
+                  image_index: torch.Tensor | None = None) -> torch.Tensor:
+    """The local view: the ``size x size`` cells of a map image around each point.
+
+    The cell of a point ``(x, y)`` of the network frame is column ``floor((x + 1) * N / 2)``,
+    row ``floor((y + 1) * N / 2)`` (computed in the points' dtype: the recall engines do the
+    same float32 operations, so they see the same cells); the patch holds the cells at row and
+    column offsets ``-size // 2 .. size // 2`` from it, row-major (y outer, x inner). Cells
+    outside the image read 1 (blocked: the map's border is a wall). No gradient flows to the
+    points (the cells are a step function of them).
+
+    Args:
+        images: float ``[M, N, N]`` map images (rows = y, 1 = blocked).
+        points: ``[B, 2]`` network-frame points.
+        size: patch edge P (odd).
+        image_index: int64 ``[B]``, the image of each point; None: image ``b`` for point ``b``
+            (M == B), or the one image for all (M == 1).
+
+    Returns:
+        ``[B, P * P]`` in the images' dtype.
+    """
+    b, n = points.shape[0], images.shape[-1]
+    if images.dim() != 3 or images.shape[1] != n:
+        raise ValueError(f"images must be [M, N, N], got {tuple(images.shape)}")
+    if image_index is None:
+        if images.shape[0] not in (1, b):
+            raise ValueError(f"{images.shape[0]} images for {b} points need an image_index")
+        image_index = torch.arange(b, device=points.device) if images.shape[0] == b > 1 \
+            else torch.zeros(b, dtype=torch.long, device=points.device)
+    half = size // 2
+    cell = torch.floor((points.detach() + 1.0) * (n / 2.0)).long()             # [B, 2]: x, y
+    offsets = torch.arange(-half, half + 1, device=points.device)
+    rows = (cell[:, 1, None, None] + offsets[None, :, None]).expand(b, size, size)
+    cols = (cell[:, 0, None, None] + offsets[None, None, :]).expand(b, size, size)
+    inside = (rows >= 0) & (rows < n) & (cols >= 0) & (cols < n)
+    flat = (image_index[:, None, None] * (n * n) + rows.clamp(0, n - 1) * n
+            + cols.clamp(0, n - 1))
+    values = images.reshape(-1)[flat.reshape(b, -1)]
+    return torch.where(inside.reshape(b, -1), values, torch.ones_like(values))
 
 
 def nearest_hypothesis(points: torch.Tensor, target: torch.Tensor) -> torch.Tensor:

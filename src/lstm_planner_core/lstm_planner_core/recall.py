@@ -102,11 +102,14 @@ class MapContext:
         code: float32 ``[108]`` the CAE code of the map's image.
         gate_const: ``[4 * hidden]`` constant part of the first LSTM layer's gate inputs.
         frame: the map's network frame, when built from a world map (else None).
+        image: float32 ``[100, 100]`` the network image, kept for a model with a local view
+            (``PathLSTMConfig.patch_size > 0``; else None).
     """
 
     code: np.ndarray
     gate_const: np.ndarray
     frame: NetworkFrame | None = None
+    image: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -229,6 +232,37 @@ class _Engine:
         self.head_t = np.ascontiguousarray(sd["head.weight"].T)     # [H, 2K (+ K scores)]
         self.head_b = sd.get("head.bias")
         self.hypotheses = cfg.hypotheses
+        self.patch_size = cfg.patch_size
+        self.patch_hidden = cfg.patch_hidden if cfg.patch_size else 0
+        if cfg.patch_size:
+            self.patch_t = np.ascontiguousarray(sd["patch_branch.weight"].T)   # [P * P, Hq]
+            self.patch_b = sd.get("patch_branch.bias")
+            half = cfg.patch_size // 2
+            offsets = np.arange(-half, half + 1)
+            # Row-major (y outer, x inner), as networks.local_patches.
+            self.patch_rows = np.repeat(offsets, cfg.patch_size)
+            self.patch_cols = np.tile(offsets, cfg.patch_size)
+
+    def local_view(self, prev: np.ndarray, images: np.ndarray, image_index: np.ndarray,
+                   out: np.ndarray) -> None:
+        """The local view's branch output ``out [B, Hq]`` at nodes ``prev [B, 2]``.
+
+        ``images``: float32 ``[M, N, N]``; ``image_index``: int64 ``[B]``. The cells are those
+        of :func:`~lstm_planner_core.networks.local_patches` (the same float operations in the
+        engine's dtype).
+        """
+        n = images.shape[-1]
+        cell = np.floor((prev + self.dtype(1.0)) * self.dtype(n / 2.0)).astype(np.int64)
+        rows = cell[:, 1, None] + self.patch_rows
+        cols = cell[:, 0, None] + self.patch_cols
+        inside = (rows >= 0) & (rows < n) & (cols >= 0) & (cols < n)
+        flat = (image_index[:, None] * (n * n) + np.clip(rows, 0, n - 1) * n
+                + np.clip(cols, 0, n - 1))
+        patch = np.where(inside, images.reshape(-1)[flat], 1.0).astype(self.dtype)
+        np.matmul(patch, self.patch_t, out=out)
+        if self.patch_b is not None:
+            out += self.patch_b
+        self.act(out, out=out)
 
     def gate_const(self, codes: np.ndarray) -> np.ndarray:
         """``[M, 4H]`` constant first-layer gate input of codes ``[M, 108]``."""
@@ -244,27 +278,34 @@ class _Engine:
         return (d0 * d0).sum(axis=1) <= config.goal_threshold ** 2
 
     def run(self, gate_const: np.ndarray, starts: np.ndarray, goals: np.ndarray,
-            config: RecallConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+            config: RecallConfig, images: np.ndarray | None = None,
+            image_index: np.ndarray | None = None
+            ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Recall for ``B`` queries.
 
         Args:
             gate_const: ``[B, 4H]`` or ``[1, 4H]`` (one map for all).
             starts, goals: ``[B, 2]``.
+            images: float32 ``[M, N, N]`` C-contiguous, the maps' images (the local view's
+                input; required when the model has one, else ignored); image_index: int64
+                ``[B]`` the image of each query (see :func:`_view_inputs`).
 
         Returns:
             nodes ``[B, max_steps, 2]`` (undefined after each query's last step), steps
             ``[B]``, reached ``[B]``.
         """
         dt = self.dtype
-        b, h, hp = starts.shape[0], self.hidden, self.path_hidden
+        b, h, hp, hq = starts.shape[0], self.hidden, self.path_hidden, self.patch_hidden
         layers = len(self.fused_t)
+        if hq and (images is None or image_index is None):
+            raise RecallError("this model's local view needs images and image_index")
         goals = goals.astype(dt)
         prev = starts.astype(dt)
         goal_part = goals @ self.path_goal_t
         if self.path_b is not None:
             goal_part = goal_part + self.path_b
         # Per layer input buffer [B, in + H]: the layer's input, then its previous hidden state.
-        bufs = [np.zeros((b, (hp if k == 0 else h) + h), dtype=dt) for k in range(layers)]
+        bufs = [np.zeros((b, (hp + hq if k == 0 else h) + h), dtype=dt) for k in range(layers)]
         cells = [np.zeros((b, h), dtype=dt) for _ in range(layers)]
         nodes = np.full((b, config.max_steps, 2), np.nan, dtype=np.float64)
         steps = np.full(b, config.max_steps, dtype=np.int64)
@@ -281,6 +322,7 @@ class _Engine:
         mix = np.empty((b, h), dtype=dt)
         z = np.empty((b, hp), dtype=dt)
         path_in = bufs[0][:, :hp]
+        patch_in = bufs[0][:, hp:hp + hq]
         per_layer = []
         for layer in range(layers):
             gates = np.empty((b, 4 * h), dtype=dt)
@@ -302,6 +344,8 @@ class _Engine:
             np.matmul(prev, self.path_prev_t, out=z)
             z += goal_part
             act(z, out=path_in)
+            if hq:
+                self.local_view(prev, images, image_index, patch_in)
             for (buf, weight, gates, const, g_sig, g_cand, sig, s_in, s_forget, s_out, c, slot,
                  next_in) in per_layer:
                 np.matmul(buf, weight, out=gates)
@@ -342,6 +386,22 @@ class _Engine:
                     break
             prev, out = out, prev
         return nodes, steps, reached
+
+
+def _view_inputs(images: np.ndarray | None, image_index: np.ndarray | None, b: int
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    """The local view's images float32 ``[M, N, N]`` and int64 index ``[B]``, checked."""
+    if images is None:
+        raise RecallError("this model looks at the map around each node (patch_size > 0): "
+                          "its contexts need the map image")
+    images = np.ascontiguousarray(images, dtype=np.float32)
+    if images.ndim != 3 or images.shape[1] != images.shape[2]:
+        raise RecallError(f"images must be [M, N, N], got {images.shape}")
+    index = (np.zeros(b, dtype=np.int64) if image_index is None
+             else np.ascontiguousarray(image_index, dtype=np.int64))
+    if index.shape != (b,) or (b and (index.min() < 0 or index.max() >= images.shape[0])):
+        raise RecallError(f"image_index must be [{b}] indices into {images.shape[0]} images")
+    return images, index
 
 
 def _make_engine(lstm: PathLSTM, config: RecallConfig) -> "_Engine | NativeEngine":
@@ -403,16 +463,36 @@ class Recaller:
             codes = cae.encode(torch.from_numpy(imgs).to(device))
         return codes.cpu().numpy().astype(np.float32)
 
+    @property
+    def needs_image(self) -> bool:
+        """Whether the model looks at the map around each node (``patch_size > 0``): its
+        contexts then keep the map image."""
+        return self.model.lstm.config.patch_size > 0
+
     def context(self, image: np.ndarray | None = None, code: np.ndarray | None = None,
                 frame: NetworkFrame | None = None) -> MapContext:
-        """Precompute a map's :class:`MapContext` from its image ``[100, 100]`` or code."""
-        if (image is None) == (code is None):
-            raise RecallError("give exactly one of image and code")
+        """Precompute a map's :class:`MapContext` from its image ``[100, 100]`` or code.
+
+        With both, the code is used as given (not encoded again). A model with a local view
+        (:attr:`needs_image`) needs the image.
+        """
+        if image is None and code is None:
+            raise RecallError("give an image or a code")
+        if image is None and self.needs_image:
+            raise RecallError("this model looks at the map around each node (patch_size > 0): "
+                              "give the map image")
         c = self.encode(image)[0] if code is None else np.asarray(code, dtype=np.float32)
         if c.shape != (self.model.lstm.config.code_size,):
             raise RecallError(f"code must be [{self.model.lstm.config.code_size}], "
                               f"got {c.shape}")
-        return MapContext(code=c, gate_const=self._engine.gate_const(c[None])[0], frame=frame)
+        kept = None
+        if self.needs_image:
+            size = self.model.cae.config.image_size
+            kept = np.ascontiguousarray(image, dtype=np.float32)
+            if kept.shape != (size, size):
+                raise RecallError(f"image must be [{size}, {size}], got {kept.shape}")
+        return MapContext(code=c, gate_const=self._engine.gate_const(c[None])[0], frame=frame,
+                          image=kept)
 
     def context_for_map(self, occupancy: OccupancyMap,
                         blocking: BlockingConfig = BlockingConfig()) -> MapContext:
@@ -425,8 +505,9 @@ class Recaller:
         s, g = _points(start, "start"), _points(goal, "goal")
         if s.shape[0] != 1 or g.shape[0] != 1:
             raise RecallError("recall takes one start and one goal; use recall_batch")
-        return self._finish(*self._engine.run(context.gate_const[None], s, g, self.config),
-                            s, g).result(0)
+        images, index = self._batch_images(context, 1)
+        return self._finish(*self._engine.run(context.gate_const[None], s, g, self.config,
+                                              images, index), s, g).result(0)
 
     def recall_world(self, context: MapContext, start_m: np.ndarray,
                      goal_m: np.ndarray) -> RecallResult:
@@ -450,18 +531,21 @@ class Recaller:
         Args:
             starts, goals: ``[B, 2]`` network-frame points.
             contexts: one context for all queries, or a list of ``B`` contexts.
-            codes: alternatively float ``[108]`` (one map) or ``[B, 108]`` codes.
+            codes: alternatively float ``[108]`` (one map) or ``[B, 108]`` codes (not for a
+                model with a local view: it needs the images of the contexts).
             chunk: queries per forward pass (bounds memory).
         """
         s, g = _points(starts, "starts"), _points(goals, "goals")
         if s.shape != g.shape:
             raise RecallError(f"starts {s.shape} and goals {g.shape} differ")
         consts = self._batch_consts(contexts, codes, s.shape[0])
+        images, image_index = self._batch_images(contexts, s.shape[0])
         parts = []
         for lo in range(0, s.shape[0], max(1, chunk)):
             hi = lo + max(1, chunk)
             gc = consts if consts.shape[0] == 1 else consts[lo:hi]
-            parts.append(self._engine.run(gc, s[lo:hi], g[lo:hi], self.config))
+            index = None if image_index is None else image_index[lo:hi]
+            parts.append(self._engine.run(gc, s[lo:hi], g[lo:hi], self.config, images, index))
         if not parts:
             empty = np.zeros((0, self.config.max_steps, 2))
             return self._finish(empty, np.zeros(0, np.int64), np.zeros(0, bool), s, g)
@@ -486,6 +570,26 @@ class Recaller:
         if c.ndim != 2 or c.shape[1] != size or c.shape[0] not in (1, n):
             raise RecallError(f"codes must be [{size}] or [{n}, {size}], got {c.shape}")
         return self._engine.gate_const(c)
+
+    def _batch_images(self, contexts: MapContext | list[MapContext] | None, n: int
+                      ) -> tuple[np.ndarray | None, np.ndarray | None]:
+        """The local view's images ``[M, N, N]`` (each distinct context's once) and the index
+        ``[B]`` of each query's; ``(None, None)`` for a model without a local view."""
+        if not self.needs_image:
+            return None, None
+        if contexts is None:
+            raise RecallError("this model looks at the map around each node (patch_size > 0): "
+                              "recall it with contexts, not codes")
+        if isinstance(contexts, MapContext):
+            contexts = [contexts]
+        slots: dict[int, int] = {}
+        index = np.array([slots.setdefault(id(c), len(slots)) for c in contexts],
+                         dtype=np.int64)
+        unique = {id(c): c for c in contexts}
+        if any(c.image is None for c in unique.values()):
+            raise RecallError("a context without its map image (made for another model?)")
+        images = np.stack([unique[k].image for k in slots]) if slots else None
+        return _view_inputs(images, index if len(contexts) == n else None, n)
 
     def _finish(self, nodes: np.ndarray, steps: np.ndarray, reached: np.ndarray,
                 starts: np.ndarray, goals: np.ndarray) -> BatchRecallResult:

@@ -617,6 +617,8 @@ class LSTMData:
     Attributes:
         images: float32 ``[M, 100, 100]`` map images (the originals, then one block of
             transformed copies per augmentation symmetry).
+        image_tensor: ``images`` as a tensor (shares their memory on the CPU; on the training
+            device), the local view's input.
         codes: float32 ``[M, 108]`` their CAE codes.
         clearance: float32 ``[M, 1, 100, 100]`` signed clearance fields.
         map_index: int64 ``[N]`` map of each training path.
@@ -633,6 +635,7 @@ class LSTMData:
     """
 
     images: np.ndarray
+    image_tensor: torch.Tensor
     codes: torch.Tensor
     clearance: torch.Tensor
     map_index: torch.Tensor
@@ -691,7 +694,8 @@ def prepare_lstm_data(samples: Sequence[MapSamplesLike], cae: CAE,
     with torch.no_grad():
         codes = cae.eval().encode(torch.from_numpy(image_arr)).float()
     clearance = torch.from_numpy(np.stack([clearance_field(i) for i in image_arr])[:, None])
-    return LSTMData(images=image_arr, codes=codes, clearance=clearance,
+    return LSTMData(images=image_arr, image_tensor=torch.from_numpy(image_arr), codes=codes,
+                    clearance=clearance,
                     map_index=torch.from_numpy(np.concatenate(train_maps).astype(np.int64)),
                     paths=torch.from_numpy(np.concatenate(padded).astype(np.float32)),
                     lengths=torch.from_numpy(np.concatenate(lengths).astype(np.int64)),
@@ -783,7 +787,8 @@ def lstm_loss(lstm: PathLSTM, data: LSTMData, idx: torch.Tensor, config: LSTMTra
     pred, points, scores = lstm.rollout_hypotheses(
         codes, starts, goals, steps, teacher=teacher, teacher_mask=teacher_mask,
         feedback_noise=noise, detach_feedback=config.detach_feedback,
-        choose_by=targets if multi else None)
+        choose_by=targets if multi else None, images=data.image_tensor,
+        image_index=data.map_index[idx])
     sq = ((pred - targets) ** 2).sum(-1)
     node_mse = (sq * mask).sum() / mask.sum().clamp_min(1)
     loss = node_mse
@@ -828,10 +833,12 @@ def validate_lstm(model: PathModel, data: LSTMData, config: LSTMTrainConfig) -> 
             codes = data.codes[m:m + 1].expand(starts.shape[0], -1)
             pred = lstm.rollout(codes, torch.from_numpy(starts).float().to(device),
                                 torch.from_numpy(goals).float().to(device),
-                                steps).double().cpu().numpy()
+                                steps, images=data.image_tensor[m:m + 1]
+                                ).double().cpu().numpy()
         errs.append(np.linalg.norm(pred - paths[:, 1:], axis=-1).mean(axis=1))
         free_starts, free_goals = data.val_free[m]
-        res = recaller.recall_batch(free_starts, free_goals, codes=data.codes[m].cpu().numpy())
+        context = recaller.context(code=data.codes[m].cpu().numpy(), image=data.images[m])
+        res = recaller.recall_batch(free_starts, free_goals, contexts=context)
         world = data.frames[m].net_to_world(res.paths)
         free.append(paths_free_world(data.occupancies[m], world, res.lengths, config.blocking))
         reached.append(res.reached_goal)
@@ -843,7 +850,8 @@ def validate_lstm(model: PathModel, data: LSTMData, config: LSTMTrainConfig) -> 
 
 def _data_to(data: LSTMData, device: torch.device) -> LSTMData:
     """``data`` with its tensors on ``device`` (the same object's tensors on the CPU)."""
-    return dataclasses.replace(data, codes=data.codes.to(device),
+    return dataclasses.replace(data, image_tensor=data.image_tensor.to(device),
+                               codes=data.codes.to(device),
                                clearance=data.clearance.to(device),
                                map_index=data.map_index.to(device),
                                paths=data.paths.to(device), lengths=data.lengths.to(device))

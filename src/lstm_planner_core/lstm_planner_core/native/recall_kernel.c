@@ -39,7 +39,23 @@ typedef struct {
     const float *head_t;        /* [H, head stride], packed as fused_t; the head stride is
                                  * head_width rounded up to CHUNK */
     const float *head_b;        /* [head stride] (zeros where the head has no bias) */
+    int32_t patch_size;         /* P of the local view (0: none) */
+    int32_t patch_hidden;       /* Hq */
+    int32_t patch_stride;       /* Hq rounded up to CHUNK */
+    const float *patch_t;       /* [P * P, patch_stride], packed as fused_t */
+    const float *patch_b;       /* [patch_stride] (zeros where the branch has no bias) */
 } Net;
+
+/* A call's queries: per query its map's constant gate input and image, start and goal. */
+typedef struct {
+    const float *gate_const;    /* [B or 1, gate_stride] */
+    int64_t gc_stride;          /* gate_stride, or 0: one row for all */
+    const float *starts;        /* [B, 2] */
+    const float *goals;         /* [B, 2] */
+    const float *images;        /* [M, N, N] (the local view's input) or NULL */
+    const int64_t *image_index; /* [B] image of each query */
+    int32_t image_size;         /* N */
+} Queries;
 
 static inline float tanh_fast(float x)
 {
@@ -158,26 +174,31 @@ static void branch_act(float *v, int n, int act)
 
 /* Per-block scratch and the query each of its ROWS rows (slots) is recalling. */
 typedef struct {
-    int buf_w, hp, h, gs, layers;
+    int buf_w, hp, hq, h, gs, layers;
     float *bufs;        /* [layers][ROWS][buf_w]: each layer's input, then its hidden state */
     float *cells;       /* [layers][ROWS][h] */
     float *gc;          /* [ROWS][gs]: constant first-layer gate input */
     float *goal_part;   /* [ROWS][hp]: goal part of the path branch (+ its bias) */
     float *prev;        /* [ROWS][2] */
     float *goal;        /* [ROWS][2] */
+    const float *image[ROWS];   /* each slot's map image (local view), or NULL */
     int64_t query[ROWS];
     int step[ROWS];
 } Block;
 
 /* Start query q in slot r: zero state, its constant inputs. */
-static void slot_load(Block *b, const Net *net, int r, int64_t q, const float *gate_const,
-                      int64_t gc_stride, const float *starts, const float *goals)
+static void slot_load(Block *b, const Net *net, int r, int64_t q, const Queries *in)
 {
+    const float *starts = in->starts, *goals = in->goals;
     for (int l = 0; l < b->layers; ++l) {
         memset(b->bufs + ((size_t)l * ROWS + r) * b->buf_w, 0, sizeof(float) * b->buf_w);
         memset(b->cells + ((size_t)l * ROWS + r) * b->h, 0, sizeof(float) * b->h);
     }
-    memcpy(b->gc + (size_t)r * b->gs, gate_const + q * gc_stride, sizeof(float) * b->gs);
+    memcpy(b->gc + (size_t)r * b->gs, in->gate_const + q * in->gc_stride,
+           sizeof(float) * b->gs);
+    b->image[r] = in->images ? in->images + (size_t)in->image_index[q] * in->image_size *
+                                                in->image_size
+                             : NULL;
     b->prev[2 * r] = starts[2 * q];
     b->prev[2 * r + 1] = starts[2 * q + 1];
     b->goal[2 * r] = goals[2 * q];
@@ -220,14 +241,41 @@ static void slot_move(Block *b, int dst, int src)
            sizeof(float) * b->hp);
     memcpy(b->prev + 2 * dst, b->prev + 2 * src, 2 * sizeof(float));
     memcpy(b->goal + 2 * dst, b->goal + 2 * src, 2 * sizeof(float));
+    b->image[dst] = b->image[src];
     b->query[dst] = b->query[src];
     b->step[dst] = b->step[src];
 }
 
+/* The cell index of a network-frame coordinate (floor((v + 1) * N / 2), the float32
+ * operations of networks.local_patches); non-finite or huge values land far outside. */
+static inline int64_t cell_of(float v, float half_n)
+{
+    const float c = floorf((v + 1.0f) * half_n);
+    return c > -1e6f && c < 1e6f ? (int64_t)c : -1000000;
+}
+
+/* The local view of slot r: the P x P cells around its previous node, row-major, outside
+ * the image 1 (blocked), into out [P * P]. */
+static void gather_patch(const Block *b, int r, int p, int n, float *restrict out)
+{
+    const float half_n = 0.5f * (float)n;
+    const int64_t cx = cell_of(b->prev[2 * r], half_n), cy = cell_of(b->prev[2 * r + 1], half_n);
+    const float *img = b->image[r];
+    const int half = p / 2;
+    for (int i = 0; i < p; ++i) {
+        const int64_t row = cy - half + i;
+        for (int j = 0; j < p; ++j) {
+            const int64_t col = cx - half + j;
+            out[i * p + j] = row >= 0 && row < n && col >= 0 && col < n
+                                 ? img[row * n + col] : 1.0f;
+        }
+    }
+}
+
 /* Recall B queries.
  *
- * gate_const: [B or 1, gate_stride] (gc_stride = gate_stride or 0); starts, goals: [B, 2];
- * active: [B] (0: already at the goal, not run). Writes nodes [B, max_steps, 2] (NaN after a
+ * in: the queries (see Queries; images are required when net->patch_size > 0); active: [B]
+ * (0: already at the goal, not run). Writes nodes [B, max_steps, 2] (NaN after a
  * query's last step), steps [B] (max_steps unless reached), reached [B].
  *
  * The queries stream through one block of ROWS slots: a query that reaches its goal (or
@@ -237,23 +285,27 @@ static void slot_move(Block *b, int dst, int src)
  * not depend on its slot or on the other rows, so each query's path is the same in any batch.
  * Returns 0, or -1 when scratch memory cannot be allocated, -2 for a bad configuration.
  */
-int lp_recall(const Net *net, int64_t batch, const float *gate_const, int64_t gc_stride,
-              const float *starts, const float *goals, const uint8_t *active,
+int lp_recall(const Net *net, int64_t batch, const Queries *in, const uint8_t *active,
               int32_t max_steps, float threshold_sq, double *nodes, int64_t *steps,
               uint8_t *reached)
 {
     const int h = net->hidden, hp = net->path_hidden, layers = net->layers;
     const int gs = net->gate_stride, k_hyp = net->hypotheses;
     const int hs = (net->head_width + CHUNK - 1) / CHUNK * CHUNK;   /* head stride */
-    if (layers < 1 || layers > MAX_LAYERS || gs < 4 * h || gs % CHUNK != 0)
+    const int p = net->patch_size, pp = p * p, n = in->image_size;
+    const int hq = p ? net->patch_hidden : 0, ps = p ? net->patch_stride : 0;
+    if (layers < 1 || layers > MAX_LAYERS || gs < 4 * h || gs % CHUNK != 0 ||
+        (p && (!in->images || !in->image_index || n < 1 || ps < hq || ps % CHUNK != 0)))
         return -2;
-    const int in0 = hp + h, in_n = 2 * h;       /* per-row input buffer widths */
+    const int in0 = hp + hq + h, in_n = 2 * h;  /* per-row input buffer widths */
     const int buf_w = in0 > in_n ? in0 : in_n;
+    const int xt_rows = buf_w > pp ? buf_w : pp;
     float *mem = malloc(sizeof(float) * (size_t)ROWS *
-                        ((size_t)layers * (buf_w + h) + 2 * (size_t)gs + buf_w + hp + hs + 8));
+                        ((size_t)layers * (buf_w + h) + 2 * (size_t)gs + xt_rows + hp + hs +
+                         pp + ps + 8));
     if (!mem)
         return -1;
-    Block blk = {.buf_w = buf_w, .hp = hp, .h = h, .gs = gs, .layers = layers};
+    Block blk = {.buf_w = buf_w, .hp = hp, .hq = hq, .h = h, .gs = gs, .layers = layers};
     blk.bufs = mem;
     blk.cells = blk.bufs + (size_t)layers * ROWS * buf_w;
     float *gates = blk.cells + (size_t)layers * ROWS * h;  /* [ROWS][gs] */
@@ -262,7 +314,9 @@ int lp_recall(const Net *net, int64_t batch, const float *gate_const, int64_t gc
     blk.prev = head + (size_t)ROWS * hs;
     blk.goal = blk.prev + 2 * ROWS;
     blk.gc = blk.goal + 2 * ROWS;
-    float *xt = blk.gc + (size_t)ROWS * gs;                /* [buf_w][ROWS] */
+    float *xt = blk.gc + (size_t)ROWS * gs;                /* [xt_rows][ROWS] */
+    float *patch = xt + (size_t)ROWS * xt_rows;            /* [ROWS][pp] */
+    float *patch_out = patch + (size_t)ROWS * pp;          /* [ROWS][ps] */
     float *const bufs = blk.bufs, *const cells = blk.cells;
     float *const prev = blk.prev, *const goal = blk.goal, *const goal_part = blk.goal_part;
 
@@ -275,7 +329,7 @@ int lp_recall(const Net *net, int64_t batch, const float *gate_const, int64_t gc
             const int64_t q = take_next(&next, batch, active, max_steps, steps, reached);
             if (q < 0)
                 break;
-            slot_load(&blk, net, nr++, q, gate_const, gc_stride, starts, goals);
+            slot_load(&blk, net, nr++, q, in);
         }
         if (nr == 0)
             break;
@@ -287,10 +341,21 @@ int lp_recall(const Net *net, int64_t batch, const float *gate_const, int64_t gc
             }
             branch_act(z, hp, net->act);
         }
+        if (p) {   /* the local view's branch, after the path branch in layer 0's input */
+            for (int r = 0; r < nr; ++r)
+                gather_patch(&blk, r, p, n, patch + (size_t)r * pp);
+            block_matvec(net->patch_t, pp, ps, patch, pp, net->patch_b, 0, patch_out, ps, nr,
+                         xt);
+            for (int r = 0; r < nr; ++r) {
+                float *z = bufs + (size_t)r * buf_w + hp;
+                memcpy(z, patch_out + (size_t)r * ps, sizeof(float) * hq);
+                branch_act(z, hq, net->act);
+            }
+        }
         for (int l = 0; l < layers; ++l) {
             float *buf = bufs + (size_t)l * ROWS * buf_w;
             float *c = cells + (size_t)l * ROWS * h;
-            const int n_in = (l == 0 ? hp : h) + h;
+            const int n_in = (l == 0 ? hp + hq : h) + h;
             if (l == 0)
                 block_matvec(net->fused_t[0], n_in, gs, buf, buf_w, blk.gc, gs, gates, gs, nr,
                              xt);
@@ -315,8 +380,8 @@ int lp_recall(const Net *net, int64_t batch, const float *gate_const, int64_t gc
             }
         }
         /* The head reads the last layer's hidden state (its recurrent slot, after the
-         * layer's input: hp wide for layer 0, h above). */
-        const int last_slot = layers == 1 ? hp : h;
+         * layer's input: hp + hq wide for layer 0, h above). */
+        const int last_slot = layers == 1 ? hp + hq : h;
         const float *last = bufs + (size_t)(layers - 1) * ROWS * buf_w + last_slot;
         block_matvec(net->head_t, h, hs, last, buf_w, net->head_b, 0, head, hs, nr, xt);
         int done[ROWS] = {0};
@@ -353,7 +418,7 @@ int lp_recall(const Net *net, int64_t batch, const float *gate_const, int64_t gc
                 continue;
             const int64_t q = take_next(&next, batch, active, max_steps, steps, reached);
             if (q >= 0) {
-                slot_load(&blk, net, r, q, gate_const, gc_stride, starts, goals);
+                slot_load(&blk, net, r, q, in);
             } else {
                 if (r != nr - 1)
                     slot_move(&blk, r, nr - 1);

@@ -1,0 +1,127 @@
+"""The local view (``PathLSTMConfig.patch_size``): exact cells on hand-made images, the recall
+engines against the torch network, the image a context must keep, training and checkpoints."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+import torch
+
+from lstm_fixtures import (TINY_RESIDUAL, fake_samples, random_model, tiny_cae_checkpoint,
+                           tiny_cae_model, tiny_config)
+from lstm_planner_core.checkpoint import load_model
+from lstm_planner_core.networks import ConfigError, PathLSTM, PathLSTMConfig, local_patches
+from lstm_planner_core.recall import RecallConfig, RecallError, Recaller
+from lstm_planner_core.training import lstm_loss, prepare_lstm_data, train_lstm
+
+torch.set_num_threads(1)
+
+VIEW = dataclasses.replace(TINY_RESIDUAL, patch_size=5, patch_hidden=12)
+
+
+def test_patch_cells_on_a_hand_made_image():
+    n = 10                                                # cells of 0.2 network units
+    image = torch.arange(n * n, dtype=torch.float32).reshape(1, n, n) + 2.0   # no 0s, no 1s
+    points = torch.tensor([[0.05, -0.15],                 # column 5, row 4
+                           [-1.0, -1.0],                  # the corner cell (0, 0)
+                           [0.99, 0.99]])                 # the far corner (9, 9)
+    patches = local_patches(image, points, 3).reshape(3, 3, 3)
+    assert torch.equal(patches[0], image[0, 3:6, 4:7])   # rows = y, columns = x
+    corner = torch.ones(3, 3)
+    corner[1:, 1:] = image[0, :2, :2]                     # outside the map reads blocked
+    assert torch.equal(patches[1], corner)
+    far = torch.ones(3, 3)
+    far[:2, :2] = image[0, 8:, 8:]
+    assert torch.equal(patches[2], far)
+    # Several images: each point reads its own.
+    two = torch.stack([image[0], -image[0]])
+    both = local_patches(two, points[:2], 1, image_index=torch.tensor([1, 0]))
+    assert both.tolist() == [[-image[0, 4, 5].item()], [image[0, 0, 0].item()]]
+    with pytest.raises(ValueError, match="image_index"):
+        local_patches(two, points, 1)
+
+
+def test_config_rejects_an_even_or_negative_patch():
+    for size in (2, -1):
+        with pytest.raises(ConfigError, match="patch_size"):
+            PathLSTMConfig(patch_size=size)
+    lstm = PathLSTM(VIEW)
+    assert lstm.patch_branch.in_features == 25
+    assert lstm.cells[0].input_size == VIEW.code_hidden + VIEW.path_hidden + VIEW.patch_hidden
+
+
+def _maps_and_queries(seed: int, n: int):
+    rng = np.random.default_rng(seed)
+    images = (rng.random((3, 100, 100)) > 0.7).astype(np.float32)
+    return images, rng.uniform(-1, 1, (n, 2)), rng.uniform(-1, 1, (n, 2)), rng.integers(0, 3, n)
+
+
+@pytest.mark.parametrize("dtype,tol", [("float64", 1e-5), ("float32", 2e-5)])
+def test_engine_matches_the_torch_network_over_several_maps(dtype, tol):
+    model = random_model(dataclasses.replace(VIEW, hypotheses=2), seed=4)
+    recaller = Recaller(model, RecallConfig(goal_threshold=1e-9, max_steps=10, dtype=dtype,
+                                            engine="numpy"))
+    images, starts, goals, which = _maps_and_queries(0, 30)
+    contexts = [recaller.context(img) for img in images]
+    res = recaller.recall_batch(starts, goals, contexts=[contexts[w] for w in which])
+    with torch.no_grad():
+        codes = model.cae.encode(torch.from_numpy(images))[torch.from_numpy(which)]
+        ref = model.lstm.rollout(codes, torch.tensor(starts, dtype=torch.float32),
+                                 torch.tensor(goals, dtype=torch.float32), 10,
+                                 images=torch.from_numpy(images),
+                                 image_index=torch.from_numpy(which)).numpy()
+    np.testing.assert_allclose(res.paths[:, 1:11], ref, atol=tol, rtol=0)
+    # One query at a time gives the batch's paths.
+    for i in range(0, 30, 7):
+        one = recaller.recall(contexts[which[i]], starts[i], goals[i])
+        np.testing.assert_allclose(one.path, res.path(i), atol=1e-6, rtol=0)
+
+
+def test_the_view_changes_the_path_where_the_map_near_the_node_changes():
+    model = random_model(VIEW, seed=1)
+    recaller = Recaller(model, RecallConfig(goal_threshold=1e-9, max_steps=3))
+    image = np.zeros((100, 100), np.float32)
+    ctx = recaller.context(image)
+    blocked_near = image.copy()
+    blocked_near[49:52, 49:52] = 1.0                      # around the start (0, 0) only
+    near = recaller.context(code=ctx.code, image=blocked_near)    # the same code
+    a = recaller.recall(ctx, [0.0, 0.0], [0.5, 0.5]).path
+    b = recaller.recall(near, [0.0, 0.0], [0.5, 0.5]).path
+    assert not np.allclose(a, b)
+
+
+def test_a_model_with_a_view_needs_the_map_image():
+    recaller = Recaller(random_model(VIEW), RecallConfig(max_steps=3))
+    code = recaller.context(np.zeros((100, 100), np.float32)).code
+    with pytest.raises(RecallError, match="image"):
+        recaller.context(code=code)
+    with pytest.raises(RecallError, match="contexts"):
+        recaller.recall_batch(np.zeros((2, 2)), np.ones((2, 2)), codes=code)
+    plain = Recaller(random_model(TINY_RESIDUAL), RecallConfig(max_steps=3))
+    assert plain.context(np.zeros((100, 100), np.float32)).image is None   # not kept
+
+
+def test_training_with_a_view_fits_a_batch_and_round_trips(tmp_path):
+    samples = fake_samples(n=12)
+    config = tiny_config(model=VIEW, extra_goal_steps=1, collision_weight=1.0)
+    data = prepare_lstm_data(samples, tiny_cae_model(), config)
+    torch.manual_seed(0)
+    lstm = PathLSTM(VIEW)
+    opt = torch.optim.Adam(lstm.parameters(), lr=1e-2)
+    idx = torch.arange(data.paths.shape[0])
+    first = None
+    for _ in range(100):
+        loss, _ = lstm_loss(lstm, data, idx, config, 0.0, None)
+        first = float(loss.detach()) if first is None else first
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    assert float(loss.detach()) < first / 10
+    assert float(lstm.patch_branch.weight.grad.abs().sum()) > 0     # the view is trained
+    train_lstm(samples, tiny_cae_checkpoint(), dataclasses.replace(config, epochs=1),
+               tmp_path, progress=False, command="test")
+    loaded = load_model(tmp_path)
+    assert loaded.lstm.config == VIEW
+    assert 0.0 <= loaded.metrics["val_free_rate"] <= 1.0       # validated with the view
