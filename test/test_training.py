@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 
 import numpy as np
 import pytest
@@ -11,10 +12,13 @@ import torch
 from lstm_fixtures import (TINY_RESIDUAL, FakeMapSamples, fake_samples, tiny_cae_checkpoint,
                            tiny_cae_model, tiny_config)
 from lstm_planner_core import cli
-from lstm_planner_core.checkpoint import CheckpointError, load_model, read_checkpoint
+from lstm_planner_core.checkpoint import (CheckpointError, cae_checkpoint_dict, load_model,
+                                          read_checkpoint, save_checkpoint)
 from lstm_planner_core.collision import segments_blocked
+from lstm_planner_core.dataset import DatasetConfig, build_dataset, manifest_hash
 from lstm_planner_core.environments import (GOAL_REGION, START_REGION, Box,
                                             environment_from_obstacles, generate_environment)
+from lstm_planner_core.expert import ExpertConfig, Teacher
 from lstm_planner_core.networks import CAE, CAEConfig, ConfigError, PathLSTM
 from lstm_planner_core.training import (CAETrainConfig, LSTMTrainConfig, _collision_term,
                                         clearance_field, load_recipe, lstm_loss, mirror_image,
@@ -192,6 +196,31 @@ def test_cli_train_cae(tmp_path, capsys):
     assert "CAE: best val MSE" in capsys.readouterr().out
     assert cli.main(["train", "lstm", "--data", str(tmp_path / "nodata"), "--out",
                      str(tmp_path / "x")]) == 2
+
+
+def test_cli_train_lstm_on_several_datasets(tmp_path, capsys):
+    dirs = []
+    for k, box in enumerate((Box(-0.2, -0.6, 0.2, 0.6), Box(-0.6, -0.2, 0.6, 0.2))):
+        occ = environment_from_obstacles((box,)).occupancy
+        cfg = DatasetConfig(pairs_per_map=6, pair_sampling="anywhere", node_filter="resample",
+                            resample_nodes=6, workers=1, seed=k,
+                            expert=ExpertConfig(teacher=Teacher.SHORTEST_CLEARANCE))
+        build_dataset(tmp_path / f"d{k}", cfg, maps=[occ], show_progress_bar=False)
+        dirs.append(str(tmp_path / f"d{k}"))
+    torch.manual_seed(0)
+    save_checkpoint(cae_checkpoint_dict(CAE().eval()), tmp_path / "cae.pt")
+    recipe = tmp_path / "tiny.yaml"
+    recipe.write_text("lstm:\n  model: {code_hidden: 8, path_hidden: 8, hidden_size: 8,\n"
+                      "    patch_size: 3, patch_hidden: 4}\n  epochs: 1\n  batch_size: 4\n"
+                      "  val_fraction: 0.2\n  num_threads: 1\n")
+    assert cli.main(["train", "lstm", "--config", str(recipe), "--data", *dirs, "--cae",
+                     str(tmp_path / "cae.pt"), "--out", str(tmp_path / "run"),
+                     "--no-progress"]) == 0
+    assert "LSTM: best val free rate" in capsys.readouterr().out
+    model = load_model(tmp_path / "run")
+    assert model.lstm.config.patch_size == 3
+    both = "+".join(manifest_hash(d) for d in dirs)
+    assert model.data_manifest == hashlib.sha256(both.encode()).hexdigest()
 
 
 def test_hypotheses_head_learns_both_routes_where_a_single_output_averages_them():

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import hashlib
 import sys
 from pathlib import Path
 
@@ -53,8 +54,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     lstm = sub.add_parser("lstm", help="train the path LSTM on a dataset (closed loop, BPTT)",
                           formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     common(lstm)
-    lstm.add_argument("--data", required=True, type=Path, metavar="DIR",
-                      help="dataset directory (lstm-planner dataset build)")
+    lstm.add_argument("--data", required=True, type=Path, nargs="+", metavar="DIR",
+                      help="dataset directory (lstm-planner dataset build); several: their "
+                           "maps together")
     lstm.add_argument("--cae", type=Path, metavar="CKPT",
                       help="the trained CAE (model.pt of a train cae run); not needed with "
                            "--resume")
@@ -103,12 +105,19 @@ def run_lstm(args: argparse.Namespace) -> int:
     if args.cae is None and args.resume is None:
         raise UserError("give --cae (the trained CAE), or --resume")
     cae = read_checkpoint(args.cae, kind=KIND_CAE) if args.cae is not None else None
-    samples = load_dataset(args.data)
-    if not samples:
-        raise UserError(f"dataset {args.data} has no finished maps")
+    samples = []
+    for data_dir in args.data:
+        loaded = load_dataset(data_dir)
+        if not loaded:
+            raise UserError(f"dataset {data_dir} has no finished maps")
+        samples += loaded
+    hashes = [manifest_hash(d) for d in args.data]
+    # One dataset: its manifest's hash (as ever); several: the hash of theirs, in order.
+    data_manifest = hashes[0] if len(hashes) == 1 else hashlib.sha256(
+        "+".join(hashes).encode()).hexdigest()
     _write_recipe(args.out, "lstm", config)
     result = train_lstm(samples, cae if cae is not None else {}, config, args.out,
-                        resume=args.resume, data_manifest=manifest_hash(args.data),
+                        resume=args.resume, data_manifest=data_manifest,
                         progress=not args.no_progress)
     best = result.best
     print(f"LSTM: best val free rate {100 * best.get('val_free_rate', 0):.2f}%, node error "

@@ -690,7 +690,9 @@ def prepare_lstm_data(samples: Sequence[MapSamplesLike], cae: CAE,
         pad = np.repeat(p[:, -1:], t_max - p.shape[1], axis=1)
         padded.append(np.concatenate([p, pad], axis=1))
         lengths.append(np.full(p.shape[0], p.shape[1]))
-    image_arr = np.stack(images).astype(np.float32)
+    # C-contiguous: the local view indexes the flattened images every step (a strided array
+    # would be copied whole each time).
+    image_arr = np.ascontiguousarray(np.stack(images), dtype=np.float32)
     with torch.no_grad():
         codes = cae.eval().encode(torch.from_numpy(image_arr)).float()
     clearance = torch.from_numpy(np.stack([clearance_field(i) for i in image_arr])[:, None])
