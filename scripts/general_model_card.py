@@ -10,7 +10,7 @@ what :mod:`lstm_planner_core.models` compares to choose the default model::
     {"unseen": {...}, "baseline": {"model": ..., "unseen": {...}}, ...}
 
 Usage: general_model_card.py --work runs/general --model models/general
-       [--baseline models/paper] [--data data/general/dataset] [--command "..."]
+       [--baseline models/paper] [--data data/general/dataset [...]] [--command "..."]
 """
 
 from __future__ import annotations
@@ -117,7 +117,8 @@ def main() -> int:
     parser.add_argument("--work", type=Path, required=True, help="the pipeline's run dir")
     parser.add_argument("--model", type=Path, required=True, help="models/general")
     parser.add_argument("--baseline", type=Path, default=Path("models/paper"))
-    parser.add_argument("--data", type=Path, default=None, help="the training dataset")
+    parser.add_argument("--data", type=Path, nargs="*", default=[],
+                        help="the training datasets")
     parser.add_argument("--recipe", type=Path, default=Path("models/configs/general.yaml"))
     parser.add_argument("--command", default="scripts/train_general.sh")
     args = parser.parse_args()
@@ -128,13 +129,16 @@ def main() -> int:
     if base:
         metrics["baseline"] = {"model": str(args.baseline), **base}
     metrics["targets"] = _targets(ours, base)
-    dataset: dict[str, Any] = {}
-    if args.data is not None and (args.data / "manifest.json").is_file():
-        manifest = json.loads((args.data / "manifest.json").read_text(encoding="utf-8"))
-        dataset = {"path": str(args.data), "teacher": manifest.get("teacher"),
-                   "maps": manifest.get("maps_total"), **manifest.get("counts", {}),
-                   "pair_sampling": manifest.get("config", {}).get("pair_sampling")}
-        metrics["dataset"] = dataset
+    datasets: list[dict[str, Any]] = []
+    for data_dir in args.data:
+        if not (data_dir / "manifest.json").is_file():
+            continue
+        manifest = json.loads((data_dir / "manifest.json").read_text(encoding="utf-8"))
+        datasets.append({"path": str(data_dir), "teacher": manifest.get("teacher"),
+                         "maps": manifest.get("maps_total"), **manifest.get("counts", {}),
+                         "pair_sampling": manifest.get("config", {}).get("pair_sampling")})
+    if datasets:
+        metrics["datasets"] = datasets
     cae_last = _last_row(args.work / "cae" / "learning_curve.csv")
     lstm_last = _last_row(args.work / "lstm" / "learning_curve.csv")
     metrics["training"] = {"cae_last_epoch": cae_last, "lstm_last_epoch": lstm_last}
@@ -155,7 +159,7 @@ def main() -> int:
         for name, t in metrics["targets"].items())
     text = string.Template(TEMPLATE.read_text(encoding="utf-8")).safe_substitute(
         command=args.command, recipe=args.recipe,
-        dataset=json.dumps(dataset) if dataset else "not recorded",
+        dataset="; ".join(json.dumps(d) for d in datasets) if datasets else "not recorded",
         spread_rows=rows, targets=targets, perturb=_perturb_rows(ours.get("perturb", {})),
         promoted="yes" if promoted else "no", promotion_reason=reason,
         baseline=args.baseline, cae_last=json.dumps(cae_last), lstm_last=json.dumps(lstm_last))

@@ -7,10 +7,14 @@
 #   2 dataset   PAIRS start/goal pairs per map (SAMPLING: mixed = half Cs -> Cg, half
 #               anywhere in free space), shortest_clearance teacher, resampled to NODES
 #               nodes                                                  -> $DATA/dataset
+#   2b paper_maps PAPER_MAP_PAIRS Cs -> Cg pairs on each of the paper's 10 maps (models/paper/
+#               maps), the same teacher and nodes, trained on with the rest, so that the
+#               general model keeps the paper protocol (0: skip) -> $DATA/paper_maps
 #   3 cae       train the CAE on varied images (recipe's cae section)  -> $WORK/cae
 #   4 lstm      train the LSTM (dihedral augmentation, device auto)    -> $WORK/lstm
 #   5 evaluate  unseen maps, paper and varied generator, Cs -> Cg and anywhere (per-map min,
-#               median, mean); the paper's 10 maps; Fig. 8 on training map 0; the same for
+#               median, mean); the paper's 10 maps; Fig. 8 on training map 0 (the paper's
+#               map 1 with paper_maps, as models/paper's card); the same for
 #               BASELINE (models/paper) when it has a model.pt          -> $WORK/eval*/
 #   6 ship      model.pt, curves, recipe, metrics.json, MODEL_CARD.md   -> $OUT_MODEL
 #
@@ -18,6 +22,7 @@
 # and both trainings continue where they stopped (dataset manifest, last.pt). To redo a step,
 # delete its marker. Settings (environment variables, defaults in brackets):
 #   MAPS [1000] PAIRS [100] SAMPLING [mixed] NODES [32] FILTER [resample] MAP_SEED [100000]
+#   PAPER_MAP_PAIRS [2000]
 #   WORKERS [0 = all cores]
 #   RECIPE [models/configs/general.yaml] THREADS [all cores] NICE [10]
 #   CAE_IMAGES, CAE_EPOCHS, LSTM_EPOCHS [the recipe's]   (smoke tests: make them tiny)
@@ -31,6 +36,7 @@ cd "$root"
 
 MAPS="${MAPS:-1000}" PAIRS="${PAIRS:-100}" NODES="${NODES:-32}" MAP_SEED="${MAP_SEED:-100000}"
 FILTER="${FILTER:-resample}" SAMPLING="${SAMPLING:-mixed}"
+PAPER_MAP_PAIRS="${PAPER_MAP_PAIRS:-2000}"
 WORKERS="${WORKERS:-0}" RECIPE="${RECIPE:-models/configs/general.yaml}"
 THREADS="${THREADS:-$(nproc)}" NICE="${NICE:-10}"
 CAE_IMAGES="${CAE_IMAGES:-}" CAE_EPOCHS="${CAE_EPOCHS:-}" LSTM_EPOCHS="${LSTM_EPOCHS:-}"
@@ -73,7 +79,7 @@ train_cae() {
 
 train_lstm() {
   # shellcheck disable=SC2046
-  lp train lstm --config "$RECIPE" --data "$DATA/dataset" --cae "$WORK/cae/model.pt" \
+  lp train lstm --config "$RECIPE" --data "${datasets[@]}" --cae "$WORK/cae/model.pt" \
     --out "$WORK/lstm" --threads "$THREADS" --no-progress \
     $(opt --epochs "$LSTM_EPOCHS") $(resume "$WORK/lstm")
 }
@@ -91,6 +97,7 @@ evaluate() {  # evaluate MODEL OUT_ROOT
 }
 
 command="MAPS=$MAPS PAIRS=$PAIRS SAMPLING=$SAMPLING NODES=$NODES FILTER=$FILTER"
+command+=" PAPER_MAP_PAIRS=$PAPER_MAP_PAIRS"
 command+=" MAP_SEED=$MAP_SEED${CAE_IMAGES:+ CAE_IMAGES=$CAE_IMAGES}"
 command+="${CAE_EPOCHS:+ CAE_EPOCHS=$CAE_EPOCHS}${LSTM_EPOCHS:+ LSTM_EPOCHS=$LSTM_EPOCHS}"
 command+=" scripts/train_general.sh"
@@ -107,7 +114,7 @@ ship() {
   nice -n "$NICE" "$root/scripts/with_env.sh" bash -c \
     'PYTHONPATH="$0/src/lstm_planner_core${PYTHONPATH:+:$PYTHONPATH}" exec python "$@"' \
     "$root" scripts/general_model_card.py --work "$WORK" --model "$OUT_MODEL" \
-    --baseline "$BASELINE" --data "$DATA/dataset" --recipe "$RECIPE" \
+    --baseline "$BASELINE" --data "${datasets[@]}" --recipe "$RECIPE" \
     --command "$command"
 }
 
@@ -119,10 +126,19 @@ step maps lp maps generate --out "$DATA/maps" --count "$MAPS" --seed "$MAP_SEED"
 step dataset lp dataset build --out "$DATA/dataset" --maps "$DATA/maps" --pairs "$PAIRS" \
   --sampling "$SAMPLING" --teacher shortest_clearance --filter "$FILTER" --nodes "$NODES" \
   --workers "$WORKERS" --no-progress
+datasets=("$DATA/dataset")
+perturb_data="$DATA/dataset"       # Fig. 8 on a trained map: the first one
+if [ "$PAPER_MAP_PAIRS" -gt 0 ]; then
+  step paper_maps lp dataset build --out "$DATA/paper_maps" --maps models/paper/maps \
+    --pairs "$PAPER_MAP_PAIRS" --sampling paper --teacher shortest_clearance \
+    --filter "$FILTER" --nodes "$NODES" --workers "$WORKERS" --no-progress
+  datasets+=("$DATA/paper_maps")
+  perturb_data="$DATA/paper_maps"  # the paper's map 1, as models/paper's Fig. 8
+fi
 step cae train_cae
 step lstm train_lstm
 step eval evaluate "$WORK/lstm/model.pt" "$WORK/eval"
-step eval_perturb lp evaluate perturb --model "$WORK/lstm/model.pt" --data "$DATA/dataset" \
+step eval_perturb lp evaluate perturb --model "$WORK/lstm/model.pt" --data "$perturb_data" \
   --map-index 0 --maps-per-shift "$PERTURB_MAPS" --pairs "$PERTURB_PAIRS" \
   --out "$WORK/eval/perturb"
 if [ -f "$BASELINE/model.pt" ]; then

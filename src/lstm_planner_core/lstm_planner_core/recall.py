@@ -18,7 +18,9 @@ matrix-vector products, the rest numpy's per-call overhead), 0.34 ms for 11 step
 query in batches of 1000; the C kernel ~8 us per step (it streams the 0.9 MB of weights from
 cache once per step, for up to 16 queries at a time), ~0.12 ms for the shipped 8-node model's
 7 steps with the Python around it, ~3.7 us per query-step in batches (26 us for 7 steps).
-~1.5 ms per map context. For a process that recalls
+~1.5 ms per map context. A model with a local view (``PathLSTMConfig.patch_size``) also
+gathers the P x P cells around each query's node every step, in both engines (the context keeps
+the map image for it). For a process that recalls
 single queries, run torch with one thread and preferably ``OPENBLAS_NUM_THREADS=1`` (threaded
 BLAS only contends on such tiny products; the CAE encode took ~100 ms with 2 torch threads on
 a loaded machine vs ~1 ms).
@@ -575,7 +577,7 @@ class Recaller:
                       ) -> tuple[np.ndarray | None, np.ndarray | None]:
         """The local view's images ``[M, N, N]`` (each distinct context's once) and the index
         ``[B]`` of each query's; ``(None, None)`` for a model without a local view."""
-        if not self.needs_image:
+        if not self.needs_image or n == 0:
             return None, None
         if contexts is None:
             raise RecallError("this model looks at the map around each node (patch_size > 0): "
@@ -588,7 +590,7 @@ class Recaller:
         unique = {id(c): c for c in contexts}
         if any(c.image is None for c in unique.values()):
             raise RecallError("a context without its map image (made for another model?)")
-        images = np.stack([unique[k].image for k in slots]) if slots else None
+        images = np.stack([unique[k].image for k in slots])
         return _view_inputs(images, index if len(contexts) == n else None, n)
 
     def _finish(self, nodes: np.ndarray, steps: np.ndarray, reached: np.ndarray,
