@@ -1,9 +1,11 @@
 """Scratch experiment for issue 6: does a local view of the map help on unseen maps?
 
 Trains the paper's CAE-code + LSTM (residual, 1 output) closed loop on data/general_cpu
-(200 paper-generator maps x 100 anywhere pairs, 32 nodes), with or without a P x P patch of
+(200 varied-generator maps x 100 anywhere pairs, 32 nodes), with or without a P x P patch of
 the network image around the previous node as an extra input, same budget; evaluates
-network-only success on 20 unseen maps (anywhere and Cs -> Cg queries).
+network-only success on 20 unseen maps of the paper generator (anywhere and Cs -> Cg queries).
+The product has the idea since session 6 (``PathLSTMConfig.patch_size``, all engines); this
+script stays as the record of the measurement that chose it.
 
     scripts/with_env.sh env OPENBLAS_NUM_THREADS=1 PYTHONPATH=src/lstm_planner_core \
         python scripts/experiments/local_patch.py P EPOCHS OUT.json      (P = 0: no patch)
