@@ -333,9 +333,10 @@ def test_colliding_stretches_are_bounded_by_the_nearest_valid_nodes() -> None:
 # ----------------------------------------------------------------- the real network stage
 
 
-@pytest.fixture(scope="module")
-def tiny_model_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """An untrained tiny CAE + LSTM saved as a model directory (seeded)."""
+@pytest.fixture(scope="module", params=[0, 5], ids=["code-only", "local-view"])
+def tiny_model_dir(tmp_path_factory: pytest.TempPathFactory, request) -> Path:
+    """An untrained tiny CAE + LSTM saved as a model directory (seeded); without and with a
+    local view (a 5 x 5 patch)."""
     import torch
 
     from lstm_planner_core.checkpoint import (MODEL_FILE, Provenance, cae_checkpoint_dict,
@@ -344,7 +345,8 @@ def tiny_model_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
     torch.manual_seed(0)
     cae = CAE(CAEConfig())
     lstm = PathLSTM(PathLSTMConfig(code_hidden=16, path_hidden=16, hidden_size=24,
-                                   output_mode="residual", init_range=0.05))
+                                   output_mode="residual", init_range=0.05,
+                                   patch_size=request.param, patch_hidden=8))
     out = tmp_path_factory.mktemp("model")
     # Plain-str provenance: Provenance.now() stores torch.__version__ (a TorchVersion object),
     # which torch.load(weights_only=True) rejects (reported to the checkpoint author).
