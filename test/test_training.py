@@ -221,6 +221,22 @@ def test_cli_train_lstm_on_several_datasets(tmp_path, capsys):
     assert model.lstm.config.patch_size == 3
     both = "+".join(manifest_hash(d) for d in dirs)
     assert model.data_manifest == hashlib.sha256(both.encode()).hexdigest()
+    # Fine-tuning starts from those weights (and that run's CAE): zero epochs of it would be
+    # the same network; one epoch at a tiny rate stays close to it.
+    tune = tmp_path / "tune.yaml"
+    tune.write_text(recipe.read_text().replace("batch_size: 4", "batch_size: 4\n"
+                                               "  learning_rate: 1.0e-9"))
+    assert cli.main(["train", "lstm", "--config", str(tune), "--data", *dirs, "--init",
+                     str(tmp_path / "run" / "model.pt"), "--out", str(tmp_path / "tuned"),
+                     "--no-progress"]) == 0
+    tuned = load_model(tmp_path / "tuned")
+    for name, value in model.lstm.state_dict().items():
+        assert torch.allclose(tuned.lstm.state_dict()[name], value, atol=1e-6)
+    other = tmp_path / "other.yaml"
+    other.write_text(recipe.read_text().replace("patch_size: 3", "patch_size: 5"))
+    assert cli.main(["train", "lstm", "--config", str(other), "--data", *dirs, "--init",
+                     str(tmp_path / "run" / "model.pt"), "--out", str(tmp_path / "bad"),
+                     "--no-progress"]) != 0
 
 
 def test_hypotheses_head_learns_both_routes_where_a_single_output_averages_them():

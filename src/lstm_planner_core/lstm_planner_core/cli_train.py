@@ -59,7 +59,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                            "maps together")
     lstm.add_argument("--cae", type=Path, metavar="CKPT",
                       help="the trained CAE (model.pt of a train cae run); not needed with "
-                           "--resume")
+                           "--resume or --init")
+    lstm.add_argument("--init", type=Path, metavar="CKPT",
+                      help="fine-tune: start from this LSTM model.pt (same architecture; a "
+                           "fresh optimiser and schedule; its CAE unless --cae)")
     lstm.set_defaults(func=run_lstm)
 
 
@@ -98,13 +101,18 @@ def run_cae(args: argparse.Namespace) -> int:
 
 def run_lstm(args: argparse.Namespace) -> int:
     """Train the path LSTM."""
-    from lstm_planner_core.checkpoint import KIND_CAE, read_checkpoint
+    from lstm_planner_core.checkpoint import KIND_CAE, KIND_LSTM, read_checkpoint
     from lstm_planner_core.dataset import load_dataset, manifest_hash
     from lstm_planner_core.training import train_lstm
     config = _overrides(_recipe(args).lstm, args)
-    if args.cae is None and args.resume is None:
-        raise UserError("give --cae (the trained CAE), or --resume")
-    cae = read_checkpoint(args.cae, kind=KIND_CAE) if args.cae is not None else None
+    if args.cae is None and args.resume is None and args.init is None:
+        raise UserError("give --cae (the trained CAE), --init or --resume")
+    if args.cae is not None:
+        cae = read_checkpoint(args.cae, kind=KIND_CAE)
+    elif args.init is not None:
+        cae = read_checkpoint(args.init, kind=KIND_LSTM)["cae"]
+    else:
+        cae = None
     samples = []
     for data_dir in args.data:
         loaded = load_dataset(data_dir)
@@ -118,7 +126,7 @@ def run_lstm(args: argparse.Namespace) -> int:
     _write_recipe(args.out, "lstm", config)
     result = train_lstm(samples, cae if cae is not None else {}, config, args.out,
                         resume=args.resume, data_manifest=data_manifest,
-                        progress=not args.no_progress)
+                        progress=not args.no_progress, init=args.init)
     best = result.best
     print(f"LSTM: best val free rate {100 * best.get('val_free_rate', 0):.2f}%, node error "
           f"{best.get('val_node_error', float('nan')):.4f} at epoch {best.get('epoch')}; "

@@ -892,7 +892,7 @@ def train_lstm(samples: Sequence[MapSamplesLike], cae_checkpoint: dict[str, Any]
                config: LSTMTrainConfig, out_dir: str | Path,
                resume: str | Path | None = None, data_manifest: str = "",
                progress: bool = True, command: str | None = None,
-               log_epochs: bool = True) -> TrainResult:
+               log_epochs: bool = True, init: str | Path | None = None) -> TrainResult:
     """Train the path LSTM in closed loop on the maps' expert paths.
 
     Args:
@@ -906,9 +906,14 @@ def train_lstm(samples: Sequence[MapSamplesLike], cae_checkpoint: dict[str, Any]
         progress: tqdm bars.
         command: the command line recorded in the checkpoints.
         log_epochs: print one line of figures per epoch (the run's log).
+        init: fine-tune: start from the weights of this LSTM checkpoint (a ``model.pt`` of the
+            same architecture) with a fresh optimiser and schedule; ignored on resume (the
+            resumed run started from it already).
 
     Raises:
-        CheckpointError: an unusable CAE / resume checkpoint, or resuming on other data.
+        CheckpointError: an unusable CAE / resume / init checkpoint, or resuming on other
+            data.
+        ConfigError: ``init`` has another architecture than ``config.model``.
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -926,7 +931,14 @@ def train_lstm(samples: Sequence[MapSamplesLike], cae_checkpoint: dict[str, Any]
         raise ConfigError(f"the CAE makes {cae.config.code_size}-d codes, the LSTM config "
                           f"expects {config.model.code_size}")
     data = _data_to(prepare_lstm_data(samples, cae, config), device)
-    lstm = PathLSTM(config.model).to(device)
+    lstm = PathLSTM(config.model)
+    if init is not None and state is None:
+        start = read_checkpoint(init, "cpu", kind=KIND_LSTM)
+        if config_from_dict(PathLSTMConfig, start["config"]) != config.model:
+            raise ConfigError(f"{init} is a {start['config']} network, the recipe asks for "
+                              f"{config.model.to_dict()}")
+        lstm.load_state_dict(start["state_dict"])
+    lstm = lstm.to(device)
     encoder = cae.to(device) if config.finetune_encoder else None
     groups: list[dict[str, Any]] = [{"params": list(lstm.parameters())}]
     if encoder is not None:
