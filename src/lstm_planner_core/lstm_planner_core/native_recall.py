@@ -102,21 +102,22 @@ class NativeEngine:
             "path_prev_t": f32(engine.path_prev_t), "path_goal_t": f32(engine.path_goal_t),
             "path_b": f32(engine.path_b)}
         self._fused = [_packed(f32(w, pad)) for w in engine.fused_t]
+
+        def layer(name: str, weight_t: np.ndarray, bias: np.ndarray | None) -> int:
+            """A dense layer's packed weights ``[in, width]`` and bias (zeros where it has
+            none), padded to whole chunks, into ``_arrays``; returns the padded width."""
+            width = weight_t.shape[1]
+            cols_pad = -width % _CHUNK
+            self._arrays[f"{name}_t"] = _packed(f32(weight_t, cols_pad))
+            self._arrays[f"{name}_b"] = f32(np.zeros(width) if bias is None else bias,
+                                            cols_pad)
+            return width + cols_pad
+
         head_width = engine.head_t.shape[1]
-        head_pad = -head_width % _CHUNK
-        head_b = (engine.head_b if engine.head_b is not None
-                  else np.zeros(head_width, dtype=np.float32))
-        self._arrays["head_t"] = _packed(f32(engine.head_t, head_pad))
-        self._arrays["head_b"] = f32(head_b, head_pad)
+        layer("head", engine.head_t, engine.head_b)
         self._bias = [f32(b, pad) for b in engine.bias]
-        patch_stride = 0
-        if engine.patch_size:
-            patch_pad = -engine.patch_hidden % _CHUNK
-            patch_stride = engine.patch_hidden + patch_pad
-            patch_b = (engine.patch_b if engine.patch_b is not None
-                       else np.zeros(engine.patch_hidden, dtype=np.float32))
-            self._arrays["patch_t"] = _packed(f32(engine.patch_t, patch_pad))
-            self._arrays["patch_b"] = f32(patch_b, patch_pad)
+        patch_stride = (layer("patch", engine.patch_t, engine.patch_b) if engine.patch_size
+                        else 0)
         net = Net(hidden=h, path_hidden=engine.path_hidden, layers=len(self._fused),
                   hypotheses=engine.hypotheses, residual=int(engine.residual), act=act,
                   gate_stride=self._stride, head_width=head_width,
