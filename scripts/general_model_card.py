@@ -116,10 +116,13 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--work", type=Path, required=True, help="the pipeline's run dir")
     parser.add_argument("--model", type=Path, required=True, help="models/general")
+    parser.add_argument("--lstm-run", type=Path, default=None,
+                        help="the LSTM run shipped (default: <work>/lstm)")
     parser.add_argument("--baseline", type=Path, default=Path("models/paper"))
     parser.add_argument("--data", type=Path, nargs="*", default=[],
                         help="the training datasets")
-    parser.add_argument("--recipe", type=Path, default=Path("models/configs/general.yaml"))
+    parser.add_argument("--recipe", default="models/configs/general.yaml",
+                        help="the recipe(s), as the card names them")
     parser.add_argument("--command", default="scripts/train_general.sh")
     args = parser.parse_args()
 
@@ -140,7 +143,7 @@ def main() -> int:
     if datasets:
         metrics["datasets"] = datasets
     cae_last = _last_row(args.work / "cae" / "learning_curve.csv")
-    lstm_last = _last_row(args.work / "lstm" / "learning_curve.csv")
+    lstm_last = _last_row((args.lstm_run or args.work / "lstm") / "learning_curve.csv")
     metrics["training"] = {"cae_last_epoch": cae_last, "lstm_last_epoch": lstm_last}
     args.model.mkdir(parents=True, exist_ok=True)
     (args.model / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n",

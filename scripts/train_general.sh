@@ -11,7 +11,9 @@
 #               maps), the same teacher and nodes, trained on with the rest, so that the
 #               general model keeps the paper protocol (0: skip) -> $DATA/paper_maps
 #   3 cae       train the CAE on varied images (recipe's cae section)  -> $WORK/cae
-#   4 lstm      train the LSTM (dihedral augmentation, device auto)    -> $WORK/lstm
+#   4 lstm      train the LSTM (the recipe's lstm section)             -> $WORK/lstm
+#   4b finetune FINETUNE_RECIPE's lstm section from 4's weights (train lstm --init; the
+#               general recipe: a stronger collision term at a low rate)  -> $WORK/lstm_finetune
 #   5 evaluate  unseen maps, paper and varied generator, Cs -> Cg and anywhere (per-map min,
 #               median, mean); the paper's 10 maps; Fig. 8 on training map 0 (the paper's
 #               map 1 with paper_maps, as models/paper's card); the same for
@@ -25,6 +27,7 @@
 #   PAPER_MAP_PAIRS [2000]
 #   WORKERS [0 = all cores]
 #   RECIPE [models/configs/general.yaml] THREADS [all cores] NICE [10]
+#   FINETUNE_RECIPE [models/configs/general_finetune.yaml; empty: no fine-tuning]
 #   CAE_IMAGES, CAE_EPOCHS, LSTM_EPOCHS [the recipe's]   (smoke tests: make them tiny)
 #   EVAL_MAPS [20] EVAL_PAIRS [500] TABLE3_PAIRS [10000] PERTURB_MAPS [20] PERTURB_PAIRS [500]
 #   WORK [runs/general] DATA [data/general] OUT_MODEL [models/general] BASELINE [models/paper]
@@ -38,6 +41,7 @@ MAPS="${MAPS:-1000}" PAIRS="${PAIRS:-100}" NODES="${NODES:-32}" MAP_SEED="${MAP_
 FILTER="${FILTER:-resample}" SAMPLING="${SAMPLING:-mixed}"
 PAPER_MAP_PAIRS="${PAPER_MAP_PAIRS:-2000}"
 WORKERS="${WORKERS:-0}" RECIPE="${RECIPE:-models/configs/general.yaml}"
+FINETUNE_RECIPE="${FINETUNE_RECIPE-models/configs/general_finetune.yaml}"
 THREADS="${THREADS:-$(nproc)}" NICE="${NICE:-10}"
 CAE_IMAGES="${CAE_IMAGES:-}" CAE_EPOCHS="${CAE_EPOCHS:-}" LSTM_EPOCHS="${LSTM_EPOCHS:-}"
 EVAL_MAPS="${EVAL_MAPS:-20}" EVAL_PAIRS="${EVAL_PAIRS:-500}" TABLE3_PAIRS="${TABLE3_PAIRS:-10000}"
@@ -84,6 +88,13 @@ train_lstm() {
     $(opt --epochs "$LSTM_EPOCHS") $(resume "$WORK/lstm")
 }
 
+finetune_lstm() {
+  # shellcheck disable=SC2046
+  lp train lstm --config "$FINETUNE_RECIPE" --data "${datasets[@]}" \
+    --init "$WORK/lstm/model.pt" --out "$WORK/lstm_finetune" --threads "$THREADS" \
+    --no-progress $(resume "$WORK/lstm_finetune")
+}
+
 evaluate() {  # evaluate MODEL OUT_ROOT
   local model="$1" out="$2"
   lp evaluate unseen --model "$model" --preset paper --maps "$EVAL_MAPS" \
@@ -104,17 +115,18 @@ command+=" scripts/train_general.sh"
 
 ship() {
   mkdir -p "$OUT_MODEL"
-  cp "$WORK/lstm/model.pt" "$OUT_MODEL/model.pt"
+  cp "$final/model.pt" "$OUT_MODEL/model.pt"
   for f in learning_curve.csv learning_curve.png recipe.yaml; do
-    [ -f "$WORK/lstm/$f" ] && cp "$WORK/lstm/$f" "$OUT_MODEL/lstm_$f"
+    [ -f "$final/$f" ] && cp "$final/$f" "$OUT_MODEL/lstm_$f"
   done
   for f in learning_curve.png reconstructions.png; do
     [ -f "$WORK/cae/$f" ] && cp "$WORK/cae/$f" "$OUT_MODEL/cae_$f"
   done
   nice -n "$NICE" "$root/scripts/with_env.sh" bash -c \
     'PYTHONPATH="$0/src/lstm_planner_core${PYTHONPATH:+:$PYTHONPATH}" exec python "$@"' \
-    "$root" scripts/general_model_card.py --work "$WORK" --model "$OUT_MODEL" \
-    --baseline "$BASELINE" --data "${datasets[@]}" --recipe "$RECIPE" \
+    "$root" scripts/general_model_card.py --work "$WORK" --lstm-run "$final" \
+    --model "$OUT_MODEL" \
+    --baseline "$BASELINE" --data "${datasets[@]}" --recipe "$RECIPE ${FINETUNE_RECIPE:+then $FINETUNE_RECIPE}" \
     --command "$command"
 }
 
@@ -137,8 +149,13 @@ if [ "$PAPER_MAP_PAIRS" -gt 0 ]; then
 fi
 step cae train_cae
 step lstm train_lstm
-step eval evaluate "$WORK/lstm/model.pt" "$WORK/eval"
-step eval_perturb lp evaluate perturb --model "$WORK/lstm/model.pt" --data "$perturb_data" \
+final="$WORK/lstm"                 # the LSTM that is evaluated and shipped
+if [ -n "$FINETUNE_RECIPE" ]; then
+  step lstm_finetune finetune_lstm
+  final="$WORK/lstm_finetune"
+fi
+step eval evaluate "$final/model.pt" "$WORK/eval"
+step eval_perturb lp evaluate perturb --model "$final/model.pt" --data "$perturb_data" \
   --map-index 0 --maps-per-shift "$PERTURB_MAPS" --pairs "$PERTURB_PAIRS" \
   --out "$WORK/eval/perturb"
 if [ -f "$BASELINE/model.pt" ]; then

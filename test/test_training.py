@@ -185,6 +185,20 @@ def test_recipes_parse_and_reject_unknown_keys(tmp_path):
         LSTMTrainConfig(lr_schedule="step")
 
 
+def test_a_recipe_extends_another_key_by_key(tmp_path):
+    general = load_recipe("models/configs/general.yaml")
+    tune = load_recipe("models/configs/general_finetune.yaml")
+    assert tune.name == "general_finetune"
+    assert tune.lstm.model == general.lstm.model            # the same network, for --init
+    assert tune.lstm == dataclasses.replace(general.lstm, epochs=6, learning_rate=0.0005,
+                                            teacher_forcing_start=0.0, collision_weight=5.0)
+    assert tune.cae == general.cae
+    (tmp_path / "a.yaml").write_text("extends: b.yaml\nlstm:\n  epochs: 2\n")
+    (tmp_path / "b.yaml").write_text("extends: a.yaml\n")
+    with pytest.raises(ConfigError, match="circle"):
+        load_recipe(tmp_path / "a.yaml")
+
+
 def test_cli_train_cae(tmp_path, capsys):
     recipe = tmp_path / "tiny.yaml"
     recipe.write_text("cae:\n  num_images: 8\n  val_images: 2\n  epochs: 1\n  batch_size: 4\n"

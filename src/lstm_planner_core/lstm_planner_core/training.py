@@ -305,23 +305,52 @@ class TrainingRecipe:
     name: str = ""
 
 
-def load_recipe(path: str | Path) -> TrainingRecipe:
-    """Read a YAML recipe (see ``models/configs/paper.yaml``).
+def _merged(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
+    """``base`` with ``over`` laid on it, mappings merged key by key (other values replaced)."""
+    out = dict(base)
+    for key, value in over.items():
+        if isinstance(value, dict) and isinstance(out.get(key), dict):
+            out[key] = _merged(out[key], value)
+        else:
+            out[key] = value
+    return out
 
-    Raises:
-        ConfigError: unknown sections or keys, bad values.
-        OSError: unreadable file.
-    """
-    text = Path(path).read_text(encoding="utf-8")
+
+def _recipe_data(path: Path, seen: tuple[Path, ...] = ()) -> dict[str, Any]:
+    """A recipe file's mapping, with the recipe it ``extends`` (a path relative to it) merged
+    underneath."""
+    if path.resolve() in seen:
+        raise ConfigError(f"{path}: recipes extend each other in a circle")
+    text = path.read_text(encoding="utf-8")
     try:
         data = yaml.safe_load(text) or {}
     except yaml.YAMLError as exc:
         raise ConfigError(f"{path}: not valid YAML: {exc}") from exc
     if not isinstance(data, dict):
         raise ConfigError(f"{path}: the recipe must be a mapping")
-    unknown = sorted(set(data) - {"cae", "lstm", "name", "description"})
+    unknown = sorted(set(data) - {"cae", "lstm", "name", "description", "extends"})
     if unknown:
         raise ConfigError(f"{path}: unknown sections {unknown}")
+    base = data.pop("extends", None)
+    if base is None:
+        return data
+    base_data = _recipe_data(path.parent / str(base), seen + (path.resolve(),))
+    base_data.pop("name", None)
+    base_data.pop("description", None)
+    return _merged(base_data, data)
+
+
+def load_recipe(path: str | Path) -> TrainingRecipe:
+    """Read a YAML recipe (see ``models/configs/paper.yaml``).
+
+    A recipe may say ``extends: other.yaml`` (relative to itself): that recipe's settings,
+    with this one's laid on top key by key (``models/configs/general_finetune.yaml``).
+
+    Raises:
+        ConfigError: unknown sections or keys, bad values, a circle of ``extends``.
+        OSError: unreadable file.
+    """
+    data = _recipe_data(Path(path))
     return TrainingRecipe(cae=train_config_from_dict(CAETrainConfig, data.get("cae") or {}),
                           lstm=train_config_from_dict(LSTMTrainConfig, data.get("lstm") or {}),
                           name=str(data.get("name", Path(path).stem)))
