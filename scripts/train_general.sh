@@ -116,8 +116,10 @@ command+=" scripts/train_general.sh"
 ship() {
   mkdir -p "$OUT_MODEL"
   cp "$final/model.pt" "$OUT_MODEL/model.pt"
-  for f in learning_curve.csv learning_curve.png recipe.yaml; do
-    [ -f "$final/$f" ] && cp "$final/$f" "$OUT_MODEL/lstm_$f"
+  for run in lstm lstm_finetune; do   # lstm_learning_curve.png, lstm_finetune_... (if run)
+    for f in learning_curve.csv learning_curve.png recipe.yaml; do
+      [ -f "$WORK/$run/$f" ] && cp "$WORK/$run/$f" "$OUT_MODEL/${run}_$f"
+    done
   done
   for f in learning_curve.png reconstructions.png; do
     [ -f "$WORK/cae/$f" ] && cp "$WORK/cae/$f" "$OUT_MODEL/cae_$f"
@@ -126,7 +128,8 @@ ship() {
     'PYTHONPATH="$0/src/lstm_planner_core${PYTHONPATH:+:$PYTHONPATH}" exec python "$@"' \
     "$root" scripts/general_model_card.py --work "$WORK" --lstm-run "$final" \
     --model "$OUT_MODEL" \
-    --baseline "$BASELINE" --data "${datasets[@]}" --recipe "$RECIPE ${FINETUNE_RECIPE:+then $FINETUNE_RECIPE}" \
+    --baseline "$BASELINE" --data "${datasets[@]}" \
+    --recipe "$RECIPE${FINETUNE_RECIPE:+, then $FINETUNE_RECIPE}" \
     --command "$command"
 }
 
