@@ -1,16 +1,18 @@
 # Recipe of models/general (issue 6): a model for maps it never saw and any start and goal.
 # Run the whole pipeline with scripts/train_general.sh (maps -> dataset -> CAE -> LSTM ->
 # evaluation -> models/general with its card). Built on improved.yaml; the additions are marked
-# "general". The lever that matters on unseen maps is the local view (patch_size: the 15 x 15
+# "general". The lever that matters on unseen maps is the local view (patch_size: the 25 x 25
 # cells of the map around each node as an extra input; scripts/experiments/local_patch.py
-# measured unseen Cs -> Cg 14.9 -> 42.3% with it at a small scale). Sized for the 2-core CPU
-# (about an hour); with an accelerator, raise epochs, use augment: dihedral and more maps.
+# measured unseen Cs -> Cg 14.9 -> 42.3% with a 15 x 15 one at a small scale; 25 beat 15 at full
+# scale, see models/general's card). general_finetune.yaml continues from this run. Sized for
+# the 2-core CPU (~1.5 h); with an accelerator, raise epochs, use augment: dihedral, more maps.
 name: general
 description: >
   improved.yaml plus: the varied map generator (3-12 obstacles of rectangles, L and T shapes,
   rotated bars and discs, 0.1-0.7 m) for the CAE images and the training maps; 1000 maps with
   100 pairs each, half Cs -> Cg and half anywhere in free space (dataset --sampling mixed),
-  resampled to 32 nodes; a local view of the map around each node (patch_size 15).
+  resampled to 32 nodes, plus Cs -> Cg pairs on the paper's 10 maps; a local view of the map
+  around each node (patch_size 25).
 cae:
   model:
     channels: [12, 6, 3]
@@ -40,7 +42,7 @@ lstm:
     init_range: 0.1
     output_mode: residual         # deviation
     hypotheses: 1
-    patch_size: 15                # general: the local view, 15 x 15 cells (0.3 m on 2 m maps)
+    patch_size: 25                # general: the local view, 25 x 25 cells (0.5 m on 2 m maps)
     patch_hidden: 64
   epochs: 24
   batch_size: 200

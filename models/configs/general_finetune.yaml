@@ -1,8 +1,7 @@
 # Fine-tuning stage of models/general (issue 6), run by scripts/train_general.sh after
 # general.yaml: `train lstm --init` from that run's model.pt, the same network, a 4x lower rate
-# and a 5x stronger collision term, closed loop from the start. Measured (session 6,
-# runs/general_v2e from general_v2c): held-out free rate 80.8% -> 85% in 3 of 6 epochs; the
-# model card has the unseen figures.
+# and a 5x stronger collision term, closed loop from the start. Measured (session 6): unseen
+# Cs -> Cg 71.4 -> 79.5% (paper generator), 55.9 -> 63.4% (varied); models/general's card.
 name: general_finetune
 extends: general.yaml
 description: >
