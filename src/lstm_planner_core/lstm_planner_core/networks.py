@@ -451,7 +451,8 @@ def local_patches(images: torch.Tensor, points: torch.Tensor, size: int,
     points (the cells are a step function of them).
 
     Args:
-        images: float ``[M, N, N]`` map images (rows = y, 1 = blocked).
+        images: float ``[M, N, N]`` map images (rows = y, 1 = blocked), C-contiguous (else
+            every call copies them all to index them).
         points: ``[B, 2]`` network-frame points.
         size: patch edge P (odd).
         image_index: int64 ``[B]``, the image of each point; None: image ``b`` for point ``b``
