@@ -191,7 +191,7 @@ def test_a_recipe_extends_another_key_by_key(tmp_path):
     assert tune.name == "general_finetune"
     assert tune.lstm.model == general.lstm.model            # the same network, for --init
     assert tune.lstm == dataclasses.replace(general.lstm, epochs=6, learning_rate=0.0005,
-                                            teacher_forcing_start=0.0, collision_weight=5.0)
+                                            teacher_forcing_start=0.0, collision_weight=10.0)
     assert tune.cae == general.cae
     (tmp_path / "a.yaml").write_text("extends: b.yaml\nlstm:\n  epochs: 2\n")
     (tmp_path / "b.yaml").write_text("extends: a.yaml\n")

@@ -1,4 +1,4 @@
-# /work/main/src/lstm_planner_core/lstm_planner_core/cli.py train lstm --config runs/general_v2f/recipe.yaml --data data/general_v2/dataset data/general_paper_maps/dataset --init runs/general_v2d/lstm/model.pt --out runs/general_v2f/lstm --threads 1 --no-progress
+# /work/main/src/lstm_planner_core/lstm_planner_core/cli.py train lstm --config runs/general_v2g/recipe.yaml --data data/general_v2/dataset data/general_paper_maps/dataset --init runs/general_v2d/lstm/model.pt --out runs/general_v2g/lstm --threads 1 --no-progress
 lstm:
   model:
     code_size: 108
@@ -28,7 +28,7 @@ lstm:
   finetune_encoder: false
   encoder_learning_rate: 0.0001
   device: auto
-  collision_weight: 5.0
+  collision_weight: 10.0
   collision_margin: 0.02
   collision_samples: 4
   score_weight: 0.01
