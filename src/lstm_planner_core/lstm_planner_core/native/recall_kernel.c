@@ -174,7 +174,7 @@ static void branch_act(float *v, int n, int act)
 
 /* Per-block scratch and the query each of its ROWS rows (slots) is recalling. */
 typedef struct {
-    int buf_w, hp, hq, h, gs, layers;
+    int buf_w, hp, h, gs, layers;
     float *bufs;        /* [layers][ROWS][buf_w]: each layer's input, then its hidden state */
     float *cells;       /* [layers][ROWS][h] */
     float *gc;          /* [ROWS][gs]: constant first-layer gate input */
@@ -305,7 +305,7 @@ int lp_recall(const Net *net, int64_t batch, const Queries *in, const uint8_t *a
                          pp + ps + 8));
     if (!mem)
         return -1;
-    Block blk = {.buf_w = buf_w, .hp = hp, .hq = hq, .h = h, .gs = gs, .layers = layers};
+    Block blk = {.buf_w = buf_w, .hp = hp, .h = h, .gs = gs, .layers = layers};
     blk.bufs = mem;
     blk.cells = blk.bufs + (size_t)layers * ROWS * buf_w;
     float *gates = blk.cells + (size_t)layers * ROWS * h;  /* [ROWS][gs] */
