@@ -21,7 +21,8 @@ from lstm_planner_core.environments import (GOAL_REGION, START_REGION, Box,
 from lstm_planner_core.networks import CAE, CAEConfig, PathLSTM, PathLSTMConfig
 from lstm_planner_core.occupancy_map import OccupancyMap
 from lstm_planner_core.recall import RecallConfig
-from lstm_planner_core.training import LSTMTrainConfig, train_lstm
+from lstm_planner_core.training import (LSTMTrainConfig, lstm_loss, prepare_lstm_data,
+                                        train_lstm)
 
 torch.set_num_threads(1)
 
@@ -90,6 +91,30 @@ def tiny_trained_model(tmp_root: Path) -> PathModel:
     """A tiny residual LSTM trained on :func:`fake_samples` (once per test session, ~4 s); it
     reaches the goal on those maps with :data:`TINY_RECALL`."""
     return load_model(_trained(str(tmp_root / "tiny_model")))
+
+
+def overfit_one_batch(config: LSTMTrainConfig, steps: int, samples=None
+                      ) -> tuple[PathLSTM, float, float]:
+    """Train a fresh ``config.model`` LSTM (seed 0) closed loop on all the paths of
+    ``samples`` (default ``fake_samples(n=12)``) as one batch for ``steps`` Adam steps.
+
+    Returns:
+        The network, the first step's loss and the last step's loss.
+    """
+    samples = fake_samples(n=12) if samples is None else samples
+    data = prepare_lstm_data(samples, tiny_cae_model(), config)   # seeded: whatever ran before
+    torch.manual_seed(0)
+    lstm = PathLSTM(config.model)
+    opt = torch.optim.Adam(lstm.parameters(), lr=1e-2)
+    idx = torch.arange(data.paths.shape[0])
+    first = None
+    for _ in range(steps):
+        loss, _ = lstm_loss(lstm, data, idx, config, 0.0, None)
+        first = float(loss.detach()) if first is None else first
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    return lstm, first, float(loss.detach())
 
 
 def random_model(config: PathLSTMConfig = TINY_LSTM, seed: int = 0) -> PathModel:

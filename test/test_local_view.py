@@ -9,12 +9,12 @@ import numpy as np
 import pytest
 import torch
 
-from lstm_fixtures import (TINY_RESIDUAL, fake_samples, random_model, tiny_cae_checkpoint,
-                           tiny_cae_model, tiny_config)
+from lstm_fixtures import (TINY_RESIDUAL, fake_samples, overfit_one_batch, random_model,
+                           tiny_cae_checkpoint, tiny_config)
 from lstm_planner_core.checkpoint import load_model
 from lstm_planner_core.networks import ConfigError, PathLSTM, PathLSTMConfig, local_patches
 from lstm_planner_core.recall import RecallConfig, RecallError, Recaller
-from lstm_planner_core.training import lstm_loss, prepare_lstm_data, train_lstm
+from lstm_planner_core.training import train_lstm
 
 torch.set_num_threads(1)
 
@@ -106,19 +106,8 @@ def test_a_model_with_a_view_needs_the_map_image():
 def test_training_with_a_view_fits_a_batch_and_round_trips(tmp_path):
     samples = fake_samples(n=12)
     config = tiny_config(model=VIEW, extra_goal_steps=1, collision_weight=1.0)
-    data = prepare_lstm_data(samples, tiny_cae_model(), config)
-    torch.manual_seed(0)
-    lstm = PathLSTM(VIEW)
-    opt = torch.optim.Adam(lstm.parameters(), lr=1e-2)
-    idx = torch.arange(data.paths.shape[0])
-    first = None
-    for _ in range(100):
-        loss, _ = lstm_loss(lstm, data, idx, config, 0.0, None)
-        first = float(loss.detach()) if first is None else first
-        opt.zero_grad()
-        loss.backward()
-        opt.step()
-    assert float(loss.detach()) < first / 10
+    lstm, first, last = overfit_one_batch(config, steps=100, samples=samples)
+    assert last < first / 10
     assert float(lstm.patch_branch.weight.grad.abs().sum()) > 0     # the view is trained
     train_lstm(samples, tiny_cae_checkpoint(), dataclasses.replace(config, epochs=1),
                tmp_path, progress=False, command="test")

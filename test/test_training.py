@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 import torch
 
-from lstm_fixtures import (TINY_RESIDUAL, FakeMapSamples, fake_samples, tiny_cae_checkpoint,
-                           tiny_cae_model, tiny_config)
+from lstm_fixtures import (TINY_RESIDUAL, FakeMapSamples, fake_samples, overfit_one_batch,
+                           tiny_cae_checkpoint, tiny_cae_model, tiny_config)
 from lstm_planner_core import cli
 from lstm_planner_core.checkpoint import (CheckpointError, cae_checkpoint_dict, load_model,
                                           read_checkpoint, save_checkpoint)
@@ -34,21 +34,8 @@ def _cells(points_net):
 
 
 def test_lstm_overfits_one_small_batch():
-    samples = fake_samples(n=12)
-    config = tiny_config(model=TINY_RESIDUAL)
-    data = prepare_lstm_data(samples, tiny_cae_model(), config)   # seeded: whatever ran before
-    torch.manual_seed(0)
-    lstm = PathLSTM(TINY_RESIDUAL)
-    opt = torch.optim.Adam(lstm.parameters(), lr=1e-2)
-    idx = torch.arange(data.paths.shape[0])
-    first = None
-    for _ in range(150):
-        loss, _ = lstm_loss(lstm, data, idx, config, 0.0, None)
-        first = float(loss.detach()) if first is None else first
-        opt.zero_grad()
-        loss.backward()
-        opt.step()
-    assert float(loss.detach()) < first / 20
+    _, first, last = overfit_one_batch(tiny_config(model=TINY_RESIDUAL), steps=150)
+    assert last < first / 20
 
 
 def test_mirror_keeps_regions_and_collisions_exact():
