@@ -390,12 +390,10 @@ class _Engine:
         return nodes, steps, reached
 
 
-def _view_inputs(images: np.ndarray | None, image_index: np.ndarray | None, b: int
+def _view_inputs(images: np.ndarray, image_index: np.ndarray | None, b: int
                  ) -> tuple[np.ndarray, np.ndarray]:
-    """The local view's images float32 ``[M, N, N]`` and int64 index ``[B]``, checked."""
-    if images is None:
-        raise RecallError("this model looks at the map around each node (patch_size > 0): "
-                          "its contexts need the map image")
+    """The local view's images float32 ``[M, N, N]`` and int64 index ``[B]`` (None: all the
+    first image), checked."""
     images = np.ascontiguousarray(images, dtype=np.float32)
     if images.ndim != 3 or images.shape[1] != images.shape[2]:
         raise RecallError(f"images must be [M, N, N], got {images.shape}")
