@@ -389,7 +389,7 @@ def test_real_network_end_to_end(tiny_model_dir: Path) -> None:
     assert np.array_equal(raw.path_m[0], START) and np.array_equal(raw.path_m[-1], GOAL)
     assert (raw.status == PlanStatus.SUCCESS) == path_is_free_m(occ, raw.path_m)
     # The CAE code is computed once per map and kept in its context.
-    assert "recall_context" in planner.map_context(occ).extras
+    assert "recall_contexts" in planner.map_context(occ).extras
 
 
 def test_two_tier_checks_give_the_exact_verdict() -> None:

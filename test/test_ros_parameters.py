@@ -35,6 +35,8 @@ def test_defaults_build_the_core_default_config():
     ("goal_tolerance", 0.0, "goal_tolerance"),
     ("goal_tolerance", float("nan"), "goal_tolerance"),
     ("max_recall_steps", 0, "max_recall_steps"),
+    ("network_attempts", 0, "network_attempts"),
+    ("network_attempts", 9, "network_attempts"),
     ("robot_radius", -0.1, "robot_radius"),
     ("occupied_threshold", 101, "occupied_threshold"),
     ("repair_time_budget", 0.0, "repair_time_budget"),
@@ -51,9 +53,11 @@ def test_invalid_values_are_rejected_with_a_reason(name, value, needle):
 def test_values_reach_the_core_config():
     values = dict(default_values(), goal_tolerance=0.1, max_recall_steps=7, robot_radius=0.03,
                   occupied_threshold=50, unknown_is_obstacle=False, repair_enabled=False,
-                  repair_time_budget=0.25, use_default_start=False, model_path="/m")
+                  repair_time_budget=0.25, use_default_start=False, model_path="/m",
+                  network_attempts=3)
     s = planner_settings_from_values(values)
     assert (s.planner.goal_tolerance_m, s.planner.max_recall_steps) == (0.1, 7)
+    assert s.planner.network_attempts == 3
     assert s.planner.blocking.robot_radius_m == 0.03
     assert s.planner.blocking.occupied_threshold == 50
     assert not s.planner.blocking.unknown_is_obstacle and not s.planner.repair

@@ -33,6 +33,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         help="RRT*'s fixed wall time per query")
     parser.add_argument("--seed", type=int, default=0, help="seeds the queries and OMPL")
     parser.add_argument("--device", default="cpu", help="torch device for the CAE")
+    from lstm_planner_core.cli_plan import add_attempts_argument
+    add_attempts_argument(parser)
     parser.add_argument("--out-dir", type=Path, default=Path("benchmark"), metavar="DIR",
                         help="where benchmark.md/.png/.json/.log go")
     parser.set_defaults(func=run)
@@ -69,7 +71,8 @@ def run(args: argparse.Namespace) -> int:
     maps = [(p.stem, load_map(p)) for p in paths]
     model_dir = args.model if args.model is not None else default_model_dir()
     try:
-        planner = LearnedPlanner.from_model_dir(model_dir, PlannerConfig(device=args.device))
+        planner = LearnedPlanner.from_model_dir(model_dir, PlannerConfig(
+            device=args.device, network_attempts=args.attempts))
     except (ModelLoadError, PlannerConfigError) as exc:
         raise UserError(str(exc)) from exc
     report = run_benchmark(planner, maps, config, model=str(model_dir),

@@ -56,6 +56,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                        help="threads of batched recall (the paths do not depend on it); the "
                             "CAE (torch, once per map) runs on one thread either way")
 
+    def attempts(p: argparse.ArgumentParser) -> None:
+        p.add_argument("--attempts", type=int, default=1, metavar="K",
+                       help="recalls per query at most: a query whose path collides is "
+                            "recalled again under the next symmetry of the square (mirrored / "
+                            "rotated map, start and goal), up to K = 8 in all; 1 = the paper's "
+                            "single recall")
+
     t3 = sub.add_parser("table3", help="success rate per trained map (Table 3)",
                         formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     common(t3, data=False)
@@ -66,6 +73,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                          help="or a directory of map YAML files (e.g. models/paper/maps)")
     t3.add_argument("--pairs", type=int, default=10_000, help="queries per map")
     t3.add_argument("--examples", type=int, default=8, help="paths drawn per map in the PNG")
+    attempts(t3)
     t3.set_defaults(func=run_table3)
 
     pe = sub.add_parser("perturb", help="collision rate vs obstacle shift on one map (Fig. 8)",
@@ -76,6 +84,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                     help="comma-separated largest shifts d (metres)")
     pe.add_argument("--maps-per-shift", type=int, default=20, help="perturbed maps per d")
     pe.add_argument("--pairs", type=int, default=500, help="queries per perturbed map")
+    attempts(pe)
     pe.set_defaults(func=run_perturb)
 
     un = sub.add_parser("unseen", help="Table 3's protocol on new random maps (Fig. 7)",
@@ -89,6 +98,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     un.add_argument("--min-distance", type=float, default=0.2, metavar="M",
                     help="anywhere: least start-goal distance (metres)")
     un.add_argument("--examples", type=int, default=8, help="paths drawn per map in the PNG")
+    attempts(un)
     un.set_defaults(func=run_unseen)
 
     le = sub.add_parser("lengths", help="path length vs the expert and the shortest path",
@@ -114,8 +124,13 @@ def _setup(args: argparse.Namespace) -> tuple[Any, list[Any]]:
 
     from lstm_planner_core.checkpoint import load_model
     from lstm_planner_core.recall import Recaller, model_recall_config
+    from lstm_planner_core.symmetric_recall import check_attempts
     if args.threads < 1:
         raise UserError("--threads must be >= 1")
+    try:
+        check_attempts(getattr(args, "attempts", 1))
+    except ValueError as exc:
+        raise UserError(f"--{exc}") from exc
     # One torch thread whatever --threads: torch's idle OpenMP workers spin on the cores the
     # recall threads need (measured: 2 torch threads made 2 recall threads no faster than 1).
     torch.set_num_threads(1)
@@ -157,7 +172,7 @@ def _report_runs(args: argparse.Namespace, name: str, runs: list[Any],
     plot_examples(runs, maps, out / f"{name}_examples.png", examples=args.examples)
     spread = success_summary(rows)
     _summary(out, name, {"model": str(args.model), "pairs": args.pairs, "seed": args.seed,
-                         **(extra or {}), **asdict(spread),
+                         "attempts": args.attempts, **(extra or {}), **asdict(spread),
                          "worst_success_rate": spread.min_success_rate,
                          "maps": [asdict(r) for r in rows]})
     print(f"wrote {out / f'{name}.csv'}, {out / f'{name}_examples.png'}")
@@ -175,7 +190,7 @@ def run_table3(args: argparse.Namespace) -> int:
         maps = [m.occupancy if isinstance(m, Environment) else m for m in items]
     else:
         maps = [s.occupancy for s in samples]
-    runs = table3(recaller, maps, pairs=args.pairs, seed=args.seed)
+    runs = table3(recaller, maps, pairs=args.pairs, seed=args.seed, attempts=args.attempts)
     source = {"maps_dir": str(args.maps)} if args.maps is not None else {"data": str(args.data)}
     return _report_runs(args, "table3", runs, maps, source)
 
@@ -189,7 +204,8 @@ def run_unseen(args: argparse.Namespace) -> int:
     config = environment_preset(args.preset)
     recaller, _ = _setup(args)
     runs = unseen(recaller, maps=args.maps, pairs=args.pairs, seed=args.seed, config=config,
-                  sampling=args.sampling, min_distance_m=args.min_distance)
+                  sampling=args.sampling, min_distance_m=args.min_distance,
+                  attempts=args.attempts)
     maps = [e.occupancy for e in unseen_environments(args.maps, args.seed, config)]
     name = "unseen" if args.sampling == "paper" else "unseen_anywhere"
     return _report_runs(args, name, runs, maps, {"preset": args.preset,
@@ -210,7 +226,8 @@ def run_perturb(args: argparse.Namespace) -> int:
         shifts = [float(v) for v in args.shifts.split(",") if v.strip()]
     except ValueError as exc:
         raise UserError(f"bad --shifts: {exc}") from exc
-    rows = perturb_curve(recaller, env, shifts, args.maps_per_shift, args.pairs, args.seed)
+    rows = perturb_curve(recaller, env, shifts, args.maps_per_shift, args.pairs, args.seed,
+                         attempts=args.attempts)
     out = _out(args, "perturb")
     print(f"{'d [m]':>8}{'collision %':>13}{'std':>8}")
     for r in rows:
@@ -219,6 +236,7 @@ def run_perturb(args: argparse.Namespace) -> int:
     write_rows_csv(rows, out / "perturb.csv")
     plot_perturb(rows, out / "perturb.png")
     _summary(out, "perturb", {"model": str(args.model), "map_index": args.map_index,
+                              "attempts": args.attempts,
                               "rows": [asdict(r) for r in rows]})
     print(f"wrote {out / 'perturb.csv'}, {out / 'perturb.png'}")
     return 0

@@ -61,11 +61,21 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--device", default="cpu", help="torch device: cpu, cuda, cuda:N, auto")
     parser.add_argument("--threads", type=int, default=1,
                         help="CPU threads for the recall of a --queries batch (same paths)")
+    add_attempts_argument(parser)
     parser.add_argument("--out", type=Path, metavar="FILE.jsonl",
                         help="write the JSON Lines here (default: stdout)")
     parser.add_argument("--png", type=Path, metavar="FILE.png",
                         help="also draw the map and the paths into this PNG")
     parser.set_defaults(func=run)
+
+
+def add_attempts_argument(parser: argparse.ArgumentParser) -> None:
+    """``--attempts``: the planner's ``network_attempts`` (``plan`` and ``benchmark``)."""
+    from lstm_planner_core.symmetric_recall import MAX_ATTEMPTS
+    parser.add_argument("--attempts", type=int, default=MAX_ATTEMPTS, metavar="K",
+                        help="network recalls per query at most before repair: while the "
+                             "path collides, recall again on the mirrored / rotated map "
+                             f"(1..{MAX_ATTEMPTS}; 1 = one recall)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -79,7 +89,7 @@ def run(args: argparse.Namespace) -> int:
     try:
         config = PlannerConfig(blocking=BlockingConfig(robot_radius_m=args.robot_radius),
                                repair=not args.no_repair, device=args.device,
-                               recall_threads=args.threads)
+                               recall_threads=args.threads, network_attempts=args.attempts)
     except ValueError as exc:
         raise UserError(str(exc)) from exc
     model_dir = args.model if args.model is not None else default_model_dir()

@@ -7,6 +7,11 @@ from the paper's start region Cs and goal region Cg with a seeded generator, so 
 reproducible from its command. On unseen maps the queries may also be drawn anywhere in free
 space (``sampling="anywhere"``, as the dataset builder draws them), and the spread over maps
 is reported (:func:`success_summary`: minimum, median and mean per-map success).
+
+Every protocol takes ``attempts`` (default 1, the paper's single recall): with more, a query
+whose path collides is recalled again under the next symmetry of the square
+(:mod:`lstm_planner_core.symmetric_recall`) and counts as solved when one of its recalls is
+free. Still the network alone: the check chooses among its paths, nothing repairs them.
 """
 
 from __future__ import annotations
@@ -27,6 +32,7 @@ from lstm_planner_core.environments import (GOAL_REGION, START_REGION, Box, Envi
 from lstm_planner_core.occupancy_map import BlockingConfig, OccupancyMap
 from lstm_planner_core.plotting import draw_occupancy, pyplot, save_figure
 from lstm_planner_core.recall import BatchRecallResult, MapContext, Recaller
+from lstm_planner_core.symmetric_recall import SymmetricContexts, recall_until_free
 
 UNSEEN_SEED_BASE = 20_000_000
 """Unseen evaluation maps use generator seeds from here on."""
@@ -77,7 +83,8 @@ class MapEvaluation:
         reached_rate: share that came within the goal threshold before the step limit.
         mean_length_m: mean path length over the successful paths (NaN if none).
         mean_nodes: mean number of path points (start and goal included).
-        recall_s: wall time of the batched recall (seconds).
+        recall_s: wall time of the batched recall and its checks (seconds).
+        mean_recalls: recalls per query (1 unless the evaluation makes several attempts).
     """
 
     name: str
@@ -87,6 +94,7 @@ class MapEvaluation:
     mean_length_m: float
     mean_nodes: float
     recall_s: float
+    mean_recalls: float = 1.0
 
 
 @dataclass(frozen=True, eq=False)
@@ -101,28 +109,47 @@ class MapRun:
 def evaluate_queries(recaller: Recaller, occupancy: OccupancyMap, starts_m: np.ndarray,
                      goals_m: np.ndarray, name: str = "map",
                      blocking: BlockingConfig = BlockingConfig(),
-                     context: MapContext | None = None) -> MapRun:
-    """Recall every query ``[B, 2] -> [B, 2]`` (world metres) in one batch and check it."""
+                     context: MapContext | None = None, attempts: int = 1) -> MapRun:
+    """Recall every query ``[B, 2] -> [B, 2]`` (world metres) in batches and check it.
+
+    Args:
+        attempts: recalls per query at most: while a query's path collides, it is recalled
+            again under the next symmetry of the square
+            (:func:`lstm_planner_core.symmetric_recall.recall_until_free`); 1 = one recall.
+    """
     ctx = context if context is not None else recaller.context_for_map(occupancy, blocking)
     frame = ctx.frame
     if frame is None:
         raise ValueError("the context needs a frame (Recaller.context_for_map)")
+    image = ctx.image if ctx.image is not None else frame.image(occupancy.blocked(blocking))
+    starts_m = np.asarray(starts_m, dtype=np.float64)
+    goals_m = np.asarray(goals_m, dtype=np.float64)
+
+    def world_paths(batch: BatchRecallResult, rows: np.ndarray) -> np.ndarray:
+        world = frame.net_to_world(batch.paths)
+        idx = np.arange(len(batch))
+        world[idx, 0] = starts_m[rows]
+        world[idx, batch.lengths - 1] = goals_m[rows]
+        return world
+
+    def is_free(batch: BatchRecallResult, rows: np.ndarray) -> np.ndarray:
+        return paths_free_world(occupancy, world_paths(batch, rows), batch.lengths, blocking)
+
     t0 = time.perf_counter()
-    res = recaller.recall_batch(frame.world_to_net(starts_m), frame.world_to_net(goals_m),
-                                contexts=ctx)
+    chosen = recall_until_free(recaller, SymmetricContexts(recaller, image, frame, base=ctx),
+                               frame.world_to_net(starts_m), frame.world_to_net(goals_m),
+                               is_free, attempts)
     elapsed = time.perf_counter() - t0
-    world = frame.net_to_world(res.paths)
-    idx = np.arange(len(res))
-    world[idx, 0] = starts_m
-    world[idx, res.lengths - 1] = goals_m
-    world_res = BatchRecallResult(paths=world, lengths=res.lengths,
-                                  reached_goal=res.reached_goal, steps=res.steps)
-    ok = paths_free_world(occupancy, world, res.lengths, blocking)
-    lengths = path_lengths(world, res.lengths)
+    res, ok = chosen.paths, chosen.free
+    world_res = BatchRecallResult(paths=world_paths(res, np.arange(len(res))),
+                                  lengths=res.lengths, reached_goal=res.reached_goal,
+                                  steps=res.steps)
+    lengths = path_lengths(world_res.paths, res.lengths)
     ev = MapEvaluation(name=name, queries=int(len(res)), success_rate=float(ok.mean()),
                        reached_rate=float(res.reached_goal.mean()),
                        mean_length_m=float(lengths[ok].mean()) if ok.any() else float("nan"),
-                       mean_nodes=float(res.lengths.mean()), recall_s=elapsed)
+                       mean_nodes=float(res.lengths.mean()), recall_s=elapsed,
+                       mean_recalls=float(chosen.recalls.mean()))
     return MapRun(evaluation=ev, paths=world_res, success=ok)
 
 
@@ -187,13 +214,14 @@ def success_summary(rows: Sequence[MapEvaluation]) -> SuccessSummary:
 
 def table3(recaller: Recaller, maps: Sequence[OccupancyMap], pairs: int = 10_000,
            seed: int = 0, blocking: BlockingConfig = BlockingConfig(),
-           names: Sequence[str] | None = None) -> list[MapRun]:
+           names: Sequence[str] | None = None, attempts: int = 1) -> list[MapRun]:
     """Table 3: success rate per map over ``pairs`` random Cs -> Cg queries."""
     runs = []
     for i, occ in enumerate(maps):
         starts, goals = random_queries(pairs, seed * 1000 + i)
         name = names[i] if names is not None else f"map{i + 1}"
-        runs.append(evaluate_queries(recaller, occ, starts, goals, name, blocking))
+        runs.append(evaluate_queries(recaller, occ, starts, goals, name, blocking,
+                                     attempts=attempts))
     return runs
 
 
@@ -220,7 +248,8 @@ class PerturbRow:
 
 def perturb_curve(recaller: Recaller, env: Environment, shifts_m: Sequence[float],
                   maps_per_shift: int = 20, pairs_per_map: int = 500, seed: int = 0,
-                  blocking: BlockingConfig = BlockingConfig()) -> list[PerturbRow]:
+                  blocking: BlockingConfig = BlockingConfig(),
+                  attempts: int = 1) -> list[PerturbRow]:
     """Fig. 8: collision rate vs the largest obstacle shift ``d`` on perturbed copies of a map."""
     rows = []
     for j, d in enumerate(shifts_m):
@@ -228,7 +257,8 @@ def perturb_curve(recaller: Recaller, env: Environment, shifts_m: Sequence[float
         for k in range(maps_per_shift):
             pert = perturb_environment(env, float(d), seed=seed * 100_000 + j * 1000 + k)
             starts, goals = random_queries(pairs_per_map, seed * 100_000 + j * 1000 + k)
-            run = evaluate_queries(recaller, pert.occupancy, starts, goals, f"d{d}", blocking)
+            run = evaluate_queries(recaller, pert.occupancy, starts, goals, f"d{d}", blocking,
+                                   attempts=attempts)
             rates.append(1.0 - run.evaluation.success_rate)
         rows.append(PerturbRow(max_shift_m=float(d), maps=maps_per_shift,
                                queries=maps_per_shift * pairs_per_map,
@@ -247,7 +277,7 @@ def unseen_environments(maps: int = 20, seed: int = 0,
 def unseen(recaller: Recaller, maps: int = 20, pairs: int = 1000, seed: int = 0,
            config: EnvironmentConfig = EnvironmentConfig(),
            blocking: BlockingConfig = BlockingConfig(), sampling: str = "paper",
-           min_distance_m: float = 0.2) -> list[MapRun]:
+           min_distance_m: float = 0.2, attempts: int = 1) -> list[MapRun]:
     """Fig. 7: the same protocol as Table 3 on new random maps (seeds never trained on).
 
     Args:
@@ -261,14 +291,15 @@ def unseen(recaller: Recaller, maps: int = 20, pairs: int = 1000, seed: int = 0,
     names = [f"unseen{e.seed}" for e in envs]
     if sampling == "paper":
         return table3(recaller, [e.occupancy for e in envs], pairs, seed + 1, blocking,
-                      names=names)
+                      names=names, attempts=attempts)
     if sampling != "anywhere":
         raise ValueError(f"sampling must be paper or anywhere, got {sampling!r}")
     runs = []
     for i, (env, name) in enumerate(zip(envs, names)):
         starts, goals = anywhere_queries(env.occupancy, pairs, (seed + 1) * 1000 + i, blocking,
                                          min_distance_m)
-        runs.append(evaluate_queries(recaller, env.occupancy, starts, goals, name, blocking))
+        runs.append(evaluate_queries(recaller, env.occupancy, starts, goals, name, blocking,
+                                     attempts=attempts))
     return runs
 
 
@@ -425,11 +456,11 @@ def write_rows_csv(rows: Sequence[Any], path: str | Path) -> Path:
 def format_table(rows: Sequence[MapEvaluation]) -> str:
     """Table 3 as text: one line per map, then the mean and the worst map."""
     lines = [f"{'map':<14}{'queries':>9}{'success %':>11}{'reached %':>11}"
-             f"{'length m':>10}{'nodes':>7}"]
+             f"{'length m':>10}{'nodes':>7}{'recalls':>9}"]
     for r in rows:
         lines.append(f"{r.name:<14}{r.queries:>9}{100 * r.success_rate:>11.2f}"
                      f"{100 * r.reached_rate:>11.2f}{r.mean_length_m:>10.3f}"
-                     f"{r.mean_nodes:>7.2f}")
+                     f"{r.mean_nodes:>7.2f}{r.mean_recalls:>9.2f}")
     if rows:
         summary = success_summary(rows)
         lines.append(f"{'mean':<14}{summary.queries:>9}{100 * summary.mean_success_rate:>11.2f}")

@@ -7,7 +7,10 @@
    START_OUTSIDE_MAP (GOAL_OUTSIDE_MAP), a start (goal) touching a blocked cell gives
    START_OCCUPIED (GOAL_OCCUPIED).
 2. The network stage (a :class:`PathProposer`; the real one recalls with the CAE + LSTM in the
-   network frame of :mod:`lstm_planner_core.frames`) proposes a path in world metres.
+   network frame of :mod:`lstm_planner_core.frames`) proposes a path in world metres; where
+   that path collides, it recalls the query again on the mirrored or rotated map, up to
+   ``network_attempts`` recalls (:mod:`lstm_planner_core.symmetric_recall`), and proposes the
+   first free one.
 3. The proposal, pinned to the exact start and goal, is checked on the *full-resolution* map as
    given, with the exact closed-square rule of :mod:`lstm_planner_core.collision`, in two
    tiers with that rule's verdict: the expert's conservative cell walk clears most segments in
@@ -61,7 +64,9 @@ from lstm_planner_core.expert import CellWalkChecker as ConservativeChecker
 from lstm_planner_core.frames import NetworkFrame
 from lstm_planner_core.occupancy_map import BlockingConfig, OccupancyMap
 from lstm_planner_core.planner_types import PathSource, PlanResult, PlanStatus
-from lstm_planner_core.recall import RecallConfig, Recaller
+from lstm_planner_core.recall import BatchRecallResult, RecallConfig, Recaller
+from lstm_planner_core.symmetric_recall import (MAX_ATTEMPTS, SymmetricContexts, check_attempts,
+                                                recall_until_free)
 
 LOG = logging.getLogger(__name__)
 
@@ -101,6 +106,11 @@ class PlannerConfig:
         map_cache_size: how many maps keep their per-map work cached.
         recall_threads: CPU threads a batch's recall is split over (the paths do not depend
             on it; single queries always run on one).
+        network_attempts: recalls per query at most before repair: while the network's path
+            collides, the query is recalled again on the map mirrored or rotated (start and
+            goal alike, the path transformed back; :mod:`lstm_planner_core.symmetric_recall`),
+            up to 8 in all, and the first free path is taken. 1 = one recall. Each path is the
+            network's own; the attempts only cut how often repair runs.
     """
 
     goal_tolerance_m: float = 0.05
@@ -114,6 +124,7 @@ class PlannerConfig:
     device: str = "cpu"
     map_cache_size: int = 4
     recall_threads: int = 1
+    network_attempts: int = MAX_ATTEMPTS
 
     def __post_init__(self) -> None:
         if not (isinstance(self.goal_tolerance_m, (int, float))
@@ -141,6 +152,10 @@ class PlannerConfig:
                 or self.recall_threads < 1:
             raise PlannerConfigError(
                 f"recall_threads must be an integer >= 1, got {self.recall_threads!r}")
+        try:
+            check_attempts(self.network_attempts)
+        except ValueError as exc:
+            raise PlannerConfigError(f"network_{exc}") from exc
 
 
 @dataclass(eq=False)
@@ -302,14 +317,17 @@ class NetworkProposer:
     """The real network stage: the CAE + LSTM of a trained model, recalled in numpy.
 
     Per map, the CAE code of the map's network image and the constant gate input it gives are
-    computed once and kept in the map context. All queries of one call are recalled in one
-    batched pass (a single query is a batch of one: the same engine, the same path). The goal
+    computed once and kept in the map context (for each symmetry the attempts use, on first
+    use). All queries of one call are recalled in one batched pass (a single query is a batch
+    of one: the same engine, the same path); with ``network_attempts > 1`` the queries whose
+    path the exact check finds colliding are recalled again, mirrored or rotated, in one pass
+    per attempt (:func:`lstm_planner_core.symmetric_recall.recall_until_free`). The goal
     threshold is ``goal_tolerance_m`` in network units, but never below one network cell,
     the finest distance the network can resolve on a large map; the node that comes within
     it is replaced by the goal.
     """
 
-    _EXTRAS_KEY = "recall_context"
+    _EXTRAS_KEY = "recall_contexts"
 
     def __init__(self, model: PathModel, config: PlannerConfig = PlannerConfig()) -> None:
         self.model = model
@@ -352,17 +370,29 @@ class NetworkProposer:
 
     def propose(self, context: MapContext, starts_m: np.ndarray,
                 goals_m: np.ndarray) -> list[np.ndarray]:
-        """Recall one path per query (world metres), all queries in one batched pass."""
+        """Recall one path per query (world metres), the first free one of up to
+        ``network_attempts`` recalls."""
         recaller = self._recaller(context.frame)
-        recall_context = context.extras.get(self._EXTRAS_KEY)
-        if recall_context is None:
-            recall_context = recaller.context(image=np.array(context.image), frame=context.frame)
-            context.extras[self._EXTRAS_KEY] = recall_context
+        contexts = context.extras.get(self._EXTRAS_KEY)
+        if contexts is None:
+            contexts = SymmetricContexts(recaller, context.image, context.frame)
+            context.extras[self._EXTRAS_KEY] = contexts
         frame = context.frame
-        batch = recaller.recall_batch(frame.world_to_net(starts_m), frame.world_to_net(goals_m),
-                                      contexts=recall_context)
-        world = frame.net_to_world(batch.paths)      # one transform for the padded batch
-        return [world[i, :n] for i, n in enumerate(batch.lengths.tolist())]
+
+        def world_paths(batch: BatchRecallResult) -> list[np.ndarray]:
+            world = frame.net_to_world(batch.paths)      # one transform for the padded batch
+            return [world[i, :n] for i, n in enumerate(batch.lengths.tolist())]
+
+        def is_free(batch: BatchRecallResult, rows: np.ndarray) -> np.ndarray:
+            if self.config.network_attempts == 1:     # no second attempt: the planner checks
+                return np.ones(len(rows), dtype=bool)
+            pinned = _pin_endpoints_many(world_paths(batch), starts_m[rows], goals_m[rows])
+            return ~np.array(_any_per_path(context.segments_blocked_many(pinned)), dtype=bool)
+
+        chosen = recall_until_free(recaller, contexts, frame.world_to_net(starts_m),
+                                   frame.world_to_net(goals_m), is_free,
+                                   self.config.network_attempts)
+        return world_paths(chosen.paths)
 
 
 def _torch_device(device: str) -> str:

@@ -459,6 +459,8 @@ class Recaller:
             raise RecallError(f"images must be [M, {size}, {size}], got {imgs.shape}")
         cae = self.model.cae
         device = next(cae.parameters()).device
+        if not imgs.flags.writeable:     # torch refuses to wrap read-only memory
+            imgs = imgs.copy()
         with torch.no_grad():
             codes = cae.encode(torch.from_numpy(imgs).to(device))
         return codes.cpu().numpy().astype(np.float32)

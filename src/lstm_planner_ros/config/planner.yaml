@@ -18,6 +18,9 @@ planner_node:
     goal_tolerance: 0.05
     # Most nodes recalled per query (>= 1).
     max_recall_steps: 60
+    # Recalls per query at most before repair (1..8): while the network's path collides, the
+    # query is recalled again on the mirrored / rotated map and the first free path is taken.
+    network_attempts: 8
     # Obstacles are inflated by this radius (m, >= 0).
     robot_radius: 0.0
     # A cell with occupancy >= this (0..100) is an obstacle.

@@ -19,6 +19,7 @@ from typing import Any
 from lstm_planner_core.models import SHIPPED_MODEL_NAMES, choose_model  # noqa: F401
 from lstm_planner_core.occupancy_map import BlockingConfig
 from lstm_planner_core.planner import PlannerConfig
+from lstm_planner_core.symmetric_recall import MAX_ATTEMPTS
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 ParameterType)
 
@@ -80,6 +81,10 @@ PLANNER_PARAMETERS: tuple[ParameterSpec, ...] = (
     ParameterSpec("max_recall_steps", ParameterType.PARAMETER_INTEGER,
                   "Most nodes the network may recall before the query counts as not reached.",
                   int_range=(1, 100_000)),
+    ParameterSpec("network_attempts", ParameterType.PARAMETER_INTEGER,
+                  "Recalls per query at most before repair: while the network's path collides, "
+                  "the query is recalled again on the mirrored or rotated map (1..8; 1 = one "
+                  "recall).", int_range=(1, MAX_ATTEMPTS)),
     ParameterSpec("robot_radius", ParameterType.PARAMETER_DOUBLE,
                   "Obstacles are inflated by this radius before checking paths (metres).",
                   float_range=(0.0, 100.0)),
@@ -156,6 +161,7 @@ def default_values() -> dict[str, Any]:
         "torch_threads": 1,
         "goal_tolerance": float(core.goal_tolerance_m),
         "max_recall_steps": int(core.max_recall_steps),
+        "network_attempts": int(core.network_attempts),
         "robot_radius": float(core.blocking.robot_radius_m),
         "occupied_threshold": int(core.blocking.occupied_threshold),
         "unknown_is_obstacle": bool(core.blocking.unknown_is_obstacle),
@@ -210,6 +216,7 @@ def planner_settings_from_values(values: Mapping[str, Any],
                                   robot_radius_m=radius)
         planner = replace(base if base is not None else PlannerConfig(),
                           goal_tolerance_m=goal_tolerance, max_recall_steps=steps,
+                          network_attempts=int(values["network_attempts"]),
                           blocking=blocking, repair=bool(values["repair_enabled"]),
                           repair_time_budget_s=budget, device=device,
                           shortcut_network=bool(values["shortcut_network_paths"]))
