@@ -24,9 +24,12 @@ from typing import Any
 
 ROOT = Path(__file__).resolve().parents[1]
 TEMPLATE = ROOT / "models" / "configs" / "general_card_template.md"
-# evaluation name (its --out directory under eval/) -> summary.json key
-EVALS = {"unseen": "unseen", "unseen_varied": "unseen", "unseen_varied_anywhere":
-         "unseen_anywhere", "table3_paper_maps": "table3", "perturb": "perturb"}
+# evaluation name (its --out directory under eval/) -> summary.json key; each also with
+# ATTEMPTS_SUFFIX: the same evaluation with several recall attempts (evaluate --attempts).
+BASE_EVALS = {"unseen": "unseen", "unseen_varied": "unseen", "unseen_varied_anywhere":
+              "unseen_anywhere", "table3_paper_maps": "table3", "perturb": "perturb"}
+ATTEMPTS_SUFFIX = "_attempts"
+EVALS = {**BASE_EVALS, **{name + ATTEMPTS_SUFFIX: key for name, key in BASE_EVALS.items()}}
 SPREAD = ("map_count", "queries", "min_success_rate", "median_success_rate",
           "mean_success_rate", "pooled_success_rate")
 
@@ -45,6 +48,7 @@ def _read_summaries(eval_root: Path) -> dict[str, Any]:
             out[name] = {"rows": payload["rows"], "map_index": payload.get("map_index")}
         else:
             out[name] = {k: payload[k] for k in SPREAD if k in payload}
+        out[name]["attempts"] = payload.get("attempts", 1)
     return out
 
 
@@ -81,28 +85,30 @@ def _last_row(csv_path: Path) -> dict[str, str]:
     return rows[-1] if rows else {}
 
 
-def _targets(ours: dict[str, Any], base: dict[str, Any]) -> dict[str, Any]:
-    """The issue's targets that the pipeline measures: value, target, met (None: unmeasured)."""
+def _targets(ours: dict[str, Any], base: dict[str, Any], suffix: str = "") -> dict[str, Any]:
+    """The issue's targets that the pipeline measures: value, target, met (None: unmeasured);
+    of the evaluations named ``<name><suffix>``."""
     def get(d: dict[str, Any], *keys: str) -> float | None:
         for k in keys:
             d = d.get(k, {}) if isinstance(d, dict) else {}
         return d if isinstance(d, (int, float)) else None
 
     def perturb_at(d_m: float) -> float | None:
-        for r in ours.get("perturb", {}).get("rows", []):
+        for r in ours.get("perturb" + suffix, {}).get("rows", []):
             if abs(r["max_shift_m"] - d_m) < 1e-9:
                 return float(r["collision_rate"])
         return None
 
-    t3 = get(ours, "table3_paper_maps", "mean_success_rate")
-    t3_base = get(base, "table3_paper_maps", "mean_success_rate")
+    t3 = get(ours, "table3_paper_maps" + suffix, "mean_success_rate")
+    t3_base = get(base, "table3_paper_maps" + suffix, "mean_success_rate")
     checks = {
         "unseen_same_generator_cs_cg_mean >= 0.95": (
-            get(ours, "unseen_varied", "mean_success_rate"), lambda v: v >= 0.95),
+            get(ours, "unseen_varied" + suffix, "mean_success_rate"), lambda v: v >= 0.95),
         "unseen_same_generator_cs_cg_queries >= 10000": (
-            get(ours, "unseen_varied", "queries"), lambda v: v >= 10_000),
+            get(ours, "unseen_varied" + suffix, "queries"), lambda v: v >= 10_000),
         "unseen_same_generator_anywhere_mean >= 0.90": (
-            get(ours, "unseen_varied_anywhere", "mean_success_rate"), lambda v: v >= 0.90),
+            get(ours, "unseen_varied_anywhere" + suffix, "mean_success_rate"),
+            lambda v: v >= 0.90),
         "perturb_0.1m_collision <= 0.01": (perturb_at(0.1), lambda v: v <= 0.01),
         "perturb_0.2m_collision <= 0.05": (perturb_at(0.2), lambda v: v <= 0.05),
         "paper_maps_within_1_point_of_paper": (
@@ -131,7 +137,11 @@ def main() -> int:
     metrics: dict[str, Any] = dict(ours)
     if base:
         metrics["baseline"] = {"model": str(args.baseline), **base}
+    attempts = ours.get("unseen" + ATTEMPTS_SUFFIX, {}).get("attempts")
     metrics["targets"] = _targets(ours, base)
+    if attempts is not None:
+        metrics["targets"].update({f"{name} [{attempts} attempts]": value for name, value
+                                   in _targets(ours, base, ATTEMPTS_SUFFIX).items()})
     datasets: list[dict[str, Any]] = []
     for data_dir in args.data:
         if not (data_dir / "manifest.json").is_file():
@@ -151,11 +161,15 @@ def main() -> int:
 
     from lstm_planner_core.models import general_beats_paper
     promoted, reason = general_beats_paper(args.model)
-    rows = "\n".join(_spread_row(label, ours.get(key, {}), base.get(key, {})) for label, key in (
-        ("unseen, paper generator, Cs -> Cg", "unseen"),
-        ("unseen, varied generator, Cs -> Cg", "unseen_varied"),
-        ("unseen, varied generator, anywhere", "unseen_varied_anywhere"),
-        ("the paper's 10 maps (Table 3)", "table3_paper_maps")))
+    labels = (("unseen, paper generator, Cs -> Cg", "unseen"),
+              ("unseen, varied generator, Cs -> Cg", "unseen_varied"),
+              ("unseen, varied generator, anywhere", "unseen_varied_anywhere"),
+              ("the paper's 10 maps (Table 3)", "table3_paper_maps"))
+    if attempts is not None:
+        labels += tuple((f"{label}, {attempts} attempts", key + ATTEMPTS_SUFFIX)
+                        for label, key in labels)
+    rows = "\n".join(_spread_row(label, ours.get(key, {}), base.get(key, {}))
+                     for label, key in labels)
     targets = "\n".join(
         f"| {name} | {'n/a' if t['value'] is None else round(t['value'], 4)} | "
         f"{'not measured' if t['met'] is None else ('met' if t['met'] else 'NOT met')} |"
@@ -164,6 +178,8 @@ def main() -> int:
         command=args.command, recipe=args.recipe,
         dataset="; ".join(json.dumps(d) for d in datasets) if datasets else "not recorded",
         spread_rows=rows, targets=targets, perturb=_perturb_rows(ours.get("perturb", {})),
+        perturb_attempts=_perturb_rows(ours.get("perturb" + ATTEMPTS_SUFFIX, {})),
+        attempts=attempts if attempts is not None else "several",
         promoted="yes" if promoted else "no", promotion_reason=reason,
         baseline=args.baseline, cae_last=json.dumps(cae_last), lstm_last=json.dumps(lstm_last))
     (args.model / "MODEL_CARD.md").write_text(text, encoding="utf-8")

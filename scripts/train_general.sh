@@ -16,7 +16,8 @@
 #               general recipe: a stronger collision term at a low rate)  -> $WORK/lstm_finetune
 #   5 evaluate  unseen maps, paper and varied generator, Cs -> Cg and anywhere (per-map min,
 #               median, mean); the paper's 10 maps; Fig. 8 on training map 0 (the paper's
-#               map 1 with paper_maps, as models/paper's card); the same for
+#               map 1 with paper_maps, as models/paper's card); each with one recall per
+#               query and with up to ATTEMPTS symmetric recalls (*_attempts); the same for
 #               BASELINE (models/paper) when it has a model.pt          -> $WORK/eval*/
 #   6 ship      model.pt, curves, recipe, metrics.json, MODEL_CARD.md   -> $OUT_MODEL
 #
@@ -30,6 +31,8 @@
 #   FINETUNE_RECIPE [models/configs/general_finetune.yaml; empty: no fine-tuning]
 #   CAE_IMAGES, CAE_EPOCHS, LSTM_EPOCHS [the recipe's]   (smoke tests: make them tiny)
 #   EVAL_MAPS [20] EVAL_PAIRS [500] TABLE3_PAIRS [10000] PERTURB_MAPS [20] PERTURB_PAIRS [500]
+#   ATTEMPTS [8: every evaluation also with up to 8 symmetric recalls per query, as the
+#            planner makes them; 1: only the paper's single recall]
 #   WORK [runs/general] DATA [data/general] OUT_MODEL [models/general] BASELINE [models/paper]
 # The pipeline runs the sources (src/), so no `make build` is needed first; the ROS node sees
 # the new model after `make build` installs models/ into share/.
@@ -46,6 +49,7 @@ THREADS="${THREADS:-$(nproc)}" NICE="${NICE:-10}"
 CAE_IMAGES="${CAE_IMAGES:-}" CAE_EPOCHS="${CAE_EPOCHS:-}" LSTM_EPOCHS="${LSTM_EPOCHS:-}"
 EVAL_MAPS="${EVAL_MAPS:-20}" EVAL_PAIRS="${EVAL_PAIRS:-500}" TABLE3_PAIRS="${TABLE3_PAIRS:-10000}"
 PERTURB_MAPS="${PERTURB_MAPS:-20}" PERTURB_PAIRS="${PERTURB_PAIRS:-500}"
+ATTEMPTS="${ATTEMPTS:-8}"
 WORK="${WORK:-runs/general}" DATA="${DATA:-data/general}"
 OUT_MODEL="${OUT_MODEL:-models/general}" BASELINE="${BASELINE:-models/paper}"
 
@@ -95,16 +99,25 @@ finetune_lstm() {
     --no-progress $(resume "$WORK/lstm_finetune")
 }
 
-evaluate() {  # evaluate MODEL OUT_ROOT
-  local model="$1" out="$2"
-  lp evaluate unseen --model "$model" --preset paper --maps "$EVAL_MAPS" \
-    --pairs "$EVAL_PAIRS" --out "$out/unseen"
-  lp evaluate unseen --model "$model" --preset varied --maps "$EVAL_MAPS" \
-    --pairs "$EVAL_PAIRS" --out "$out/unseen_varied"
-  lp evaluate unseen --model "$model" --preset varied --sampling anywhere \
-    --maps "$EVAL_MAPS" --pairs "$EVAL_PAIRS" --out "$out/unseen_varied_anywhere"
-  lp evaluate table3 --model "$model" --maps models/paper/maps --pairs "$TABLE3_PAIRS" \
-    --out "$out/table3_paper_maps"
+evaluate() {  # evaluate MODEL OUT_ROOT: one recall per query, then ATTEMPTS (-> *_attempts)
+  local model="$1" out="$2" attempts suffix
+  for attempts in 1 "$ATTEMPTS"; do
+    suffix=""
+    if [ "$attempts" != 1 ]; then suffix="_attempts"; fi
+    lp evaluate unseen --model "$model" --preset paper --maps "$EVAL_MAPS" \
+      --pairs "$EVAL_PAIRS" --attempts "$attempts" --out "$out/unseen$suffix"
+    lp evaluate unseen --model "$model" --preset varied --maps "$EVAL_MAPS" \
+      --pairs "$EVAL_PAIRS" --attempts "$attempts" --out "$out/unseen_varied$suffix"
+    lp evaluate unseen --model "$model" --preset varied --sampling anywhere \
+      --maps "$EVAL_MAPS" --pairs "$EVAL_PAIRS" --attempts "$attempts" \
+      --out "$out/unseen_varied_anywhere$suffix"
+    lp evaluate table3 --model "$model" --maps models/paper/maps --pairs "$TABLE3_PAIRS" \
+      --attempts "$attempts" --out "$out/table3_paper_maps$suffix"
+    lp evaluate perturb --model "$model" --data "$perturb_data" --map-index 0 \
+      --maps-per-shift "$PERTURB_MAPS" --pairs "$PERTURB_PAIRS" --attempts "$attempts" \
+      --out "$out/perturb$suffix"
+    if [ "$attempts" = 1 ] && [ "$ATTEMPTS" = 1 ]; then break; fi
+  done
 }
 
 command="MAPS=$MAPS PAIRS=$PAIRS SAMPLING=$SAMPLING NODES=$NODES FILTER=$FILTER"
@@ -158,9 +171,6 @@ if [ -n "$FINETUNE_RECIPE" ]; then
   final="$WORK/lstm_finetune"
 fi
 step eval evaluate "$final/model.pt" "$WORK/eval"
-step eval_perturb lp evaluate perturb --model "$final/model.pt" --data "$perturb_data" \
-  --map-index 0 --maps-per-shift "$PERTURB_MAPS" --pairs "$PERTURB_PAIRS" \
-  --out "$WORK/eval/perturb"
 if [ -f "$BASELINE/model.pt" ]; then
   step eval_baseline evaluate "$BASELINE/model.pt" "$WORK/eval_baseline"
 else

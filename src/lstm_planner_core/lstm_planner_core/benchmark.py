@@ -132,6 +132,7 @@ class BenchmarkReport:
     spread_lengths_m: dict[str, list[float]]
     total_s: float
     model: str
+    network_attempts: int = 1
 
     def ratios(self) -> dict[str, float]:
         """The issue's targets as ratios against RRT-Connect + shortcut."""
@@ -258,7 +259,8 @@ def run_benchmark(planner: LearnedPlanner, maps: list[tuple[str, OccupancyMap]],
         stats[method] = _summarise(method, runs[method], throughput, spread[method])
     return BenchmarkReport(config=config, map_names=[n for n, _ in maps], runs=runs,
                            stats=stats, spread_lengths_m=spread,
-                           total_s=time.perf_counter() - t_start, model=model)
+                           total_s=time.perf_counter() - t_start, model=model,
+                           network_attempts=planner.config.network_attempts)
 
 
 def _summarise(name: str, runs: list[Run], throughput_qps: float,
@@ -292,7 +294,8 @@ def markdown_table(report: BenchmarkReport) -> str:
     n_maps = len(report.map_names)
     lines = [
         f"Benchmark: {n_maps} map(s) x {cfg.queries_per_map} queries ({cfg.pairs}), "
-        f"seed {cfg.seed}, model `{report.model}`; {platform.processor() or platform.machine()}"
+        f"seed {cfg.seed}, model `{report.model}` (network attempts "
+        f"{report.network_attempts}); {platform.processor() or platform.machine()}"
         f", {report.total_s:.0f} s in all.",
         "",
         "| method | success | success (solvable) | latency p50 [ms] | latency p95 [ms] | "
