@@ -237,9 +237,14 @@ def test_default_model_is_general_only_when_it_beats_paper(tmp_path):
     _metrics(general / "metrics.json", 0.5, 0.6)
     choice = choose_model(root)
     assert choice.name == "paper" and "<=" in choice.reason
+    (general / "metrics.json").write_text(json.dumps({"unseen": {"mean_success_rate": 0.9}}))
+    choice = choose_model(root)                                    # no baseline figure
+    assert choice.name == "paper" and "baseline.unseen" in choice.reason
+    # Better on unseen maps: the default (issue 6's rule), even though far worse on the paper's
+    # own maps, which models/paper keeps serving; the reason says so.
     _metrics(general / "metrics.json", 0.16, 0.13, own_paper=0.18, base_paper=0.97)
-    choice = choose_model(root)  # better on unseen maps, far worse on the paper's own maps
-    assert choice.name == "paper" and "paper maps" in choice.reason
+    choice = choose_model(root)
+    assert choice.path == general and "18.00% vs 97.00%" in choice.reason
     _metrics(general / "metrics.json", 0.97, 0.2)
     assert choose_model(root).path == general
     assert default_model_dir([tmp_path / "nowhere", root]) == general

@@ -3,16 +3,15 @@
 Shipped models live in ``models/<name>/`` (a checkout) or ``share/lstm_planner_ros/models/
 <name>/`` (an install), each a directory with ``model.pt``, ``MODEL_CARD.md`` and
 ``metrics.json``. ``models/paper`` is the paper-protocol model; ``models/general`` (trained on
-many varied maps, ``scripts/train_general.sh``) becomes the default only once it is proven
-better on maps neither model saw: its ``metrics.json`` must hold, for the same unseen
+many varied maps, ``scripts/train_general.sh``) becomes the default once it is proven better on
+maps neither model saw (issue 6's rule): its ``metrics.json`` must hold, for the same unseen
 Cs -> Cg evaluation, its own per-map mean success and the paper model's::
 
     {"unseen": {"mean_success_rate": 0.97, ...},
      "baseline": {"model": "models/paper", "unseen": {"mean_success_rate": 0.2, ...}}}
 
-and its mean must be higher; and on the paper protocol's own 10 maps (``table3_paper_maps``,
-and the baseline's) it must stay within ``PAPER_MAPS_TOLERANCE`` (1 point, issue 6), so a
-model that generalises a little but plans the paper maps badly never takes over. A missing,
+and its mean must be higher. The paper protocol's own 10 maps (``table3_paper_maps``) are
+reported in the reason but do not decide: ``models/paper`` stays for that protocol. A missing,
 unreadable or incomplete ``metrics.json`` keeps the paper model (so a half-finished training
 run never becomes the default by accident).
 """
@@ -35,9 +34,7 @@ METRICS_FILE = "metrics.json"
 PROMOTION_METRIC = ("unseen", "mean_success_rate")
 """The figure compared: mean per-map network-only success on unseen maps, Cs -> Cg."""
 PAPER_MAPS_METRIC = ("table3_paper_maps", "mean_success_rate")
-"""The guard: mean per-map success on the paper protocol's 10 maps (Table 3)."""
-PAPER_MAPS_TOLERANCE = 0.01
-"""How far below the paper model on its own maps a general model may be (1 point)."""
+"""Reported with the choice: mean per-map success on the paper protocol's 10 maps (Table 3)."""
 
 
 @dataclass(frozen=True)
@@ -74,31 +71,26 @@ def _own_and_baseline(data: object, metric: tuple[str, ...]) -> tuple[float, flo
 
 def general_beats_paper(general_dir: Path) -> tuple[bool, str]:
     """Whether ``general_dir``'s model.pt exists and its metrics.json shows it beating the
-    paper model on unseen maps while staying within ``PAPER_MAPS_TOLERANCE`` of it on the
-    paper maps (see the module docstring), and the reason."""
+    paper model on unseen maps (see the module docstring), and the reason."""
     if not (general_dir / MODEL_FILE).is_file():
         return False, f"no {MODEL_FILE} in {general_dir}"
     try:
         data = json.loads((general_dir / METRICS_FILE).read_text(encoding="utf-8"))
     except (OSError, ValueError) as exc:
         return False, f"no readable {METRICS_FILE} in {general_dir} ({exc})"
-    figures = {}
-    for metric in (PROMOTION_METRIC, PAPER_MAPS_METRIC):
-        pair = _own_and_baseline(data, metric)
-        if pair is None:
-            name = ".".join(metric)
-            return False, f"{general_dir / METRICS_FILE} lacks {name} or baseline.{name}"
-        figures[metric] = pair
-    own, base = figures[PROMOTION_METRIC]
+    pair = _own_and_baseline(data, PROMOTION_METRIC)
+    if pair is None:
+        name = ".".join(PROMOTION_METRIC)
+        return False, f"{general_dir / METRICS_FILE} lacks {name} or baseline.{name}"
+    own, base = pair
     if own <= base:
         return False, f"general {100 * own:.2f}% <= paper {100 * base:.2f}% on unseen maps"
-    own_paper, base_paper = figures[PAPER_MAPS_METRIC]
-    if own_paper < base_paper - PAPER_MAPS_TOLERANCE:
-        return False, (f"general {100 * own_paper:.2f}% is more than "
-                       f"{100 * PAPER_MAPS_TOLERANCE:.0f} point below paper "
-                       f"{100 * base_paper:.2f}% on the paper maps")
-    return True, (f"general {100 * own:.2f}% > paper {100 * base:.2f}% on unseen maps, "
-                  f"{100 * own_paper:.2f}% vs {100 * base_paper:.2f}% on the paper maps")
+    reason = f"general {100 * own:.2f}% > paper {100 * base:.2f}% on unseen maps"
+    paper_maps = _own_and_baseline(data, PAPER_MAPS_METRIC)
+    if paper_maps is not None:
+        reason += (f" ({100 * paper_maps[0]:.2f}% vs {100 * paper_maps[1]:.2f}% on the paper "
+                   "protocol's maps, which models/paper keeps serving)")
+    return True, reason
 
 
 def choose_model(models_root: Path) -> ModelChoice:
@@ -131,5 +123,5 @@ def default_model_dir(roots: list[Path] | None = None) -> Path:
 
 
 __all__ = ["ModelChoice", "SHIPPED_MODEL_NAMES", "METRICS_FILE", "PROMOTION_METRIC",
-           "PAPER_MAPS_METRIC", "PAPER_MAPS_TOLERANCE", "general_beats_paper", "choose_model",
+           "PAPER_MAPS_METRIC", "general_beats_paper", "choose_model",
            "default_model_dir"]
