@@ -28,6 +28,7 @@ from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped
 from lstm_planner_core.collision import points_blocked
 from lstm_planner_core.environments import GOAL_REGION, generate_environment
 from lstm_planner_core.map_io import load_map
+from lstm_planner_core.models import choose_model
 from lstm_planner_core.occupancy_map import BlockingConfig, OccupancyMap
 from lstm_planner_msgs.srv import PlanPath
 from nav_msgs.msg import OccupancyGrid, Path as PathMsg
@@ -36,7 +37,6 @@ from rclpy.node import Node
 from lstm_planner_ros import conversions as conv
 from lstm_planner_ros.harness import (NodeProcess, RosoutWatcher, installed_executable,
                                       spin_until, write_tiny_model)
-from lstm_planner_ros.parameters import SHIPPED_MODEL_NAMES
 from lstm_planner_ros.qos import MAP_QOS, PLAN_QOS, POSE_QOS
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -59,10 +59,9 @@ def pick_model(arg: str | None, tmp: Path) -> tuple[Path, str]:
     """(model directory, description) to benchmark."""
     if arg:
         return Path(arg), f"model {arg}"
-    for name in SHIPPED_MODEL_NAMES:
-        path = ROOT / "models" / name
-        if (path / "model.pt").is_file():
-            return path, f"shipped model models/{name}"
+    choice = choose_model(ROOT / "models")        # the planner node's default
+    if (choice.path / "model.pt").is_file():
+        return choice.path, f"shipped model models/{choice.name}"
     return write_tiny_model(tmp / "tiny"), "untrained tiny model (no shipped model found)"
 
 

@@ -12,8 +12,9 @@
 #               general model keeps the paper protocol (0: skip) -> $DATA/paper_maps
 #   3 cae       train the CAE on varied images (recipe's cae section)  -> $WORK/cae
 #   4 lstm      train the LSTM (the recipe's lstm section)             -> $WORK/lstm
-#   4b finetune FINETUNE_RECIPE's lstm section from 4's weights (train lstm --init; the
-#               general recipe: a stronger collision term at a low rate)  -> $WORK/lstm_finetune
+#   4b finetune each stage of FINETUNES in order, from the weights of the one before (train
+#               lstm --init; the general recipes: a stronger collision term at a low rate,
+#               the paper maps' pairs repeated)    -> $WORK/lstm_finetune, lstm_finetune2, ...
 #   5 evaluate  unseen maps, paper and varied generator, Cs -> Cg and anywhere (per-map min,
 #               median, mean); the paper's 10 maps; Fig. 8 on training map 0 (the paper's
 #               map 1 with paper_maps, as models/paper's card); each with one recall per
@@ -28,7 +29,8 @@
 #   PAPER_MAP_PAIRS [2000]
 #   WORKERS [0 = all cores]
 #   RECIPE [models/configs/general.yaml] THREADS [all cores] NICE [10]
-#   FINETUNE_RECIPE [models/configs/general_finetune.yaml; empty: no fine-tuning]
+#   FINETUNES [the three stages below; empty: no fine-tuning]: space-separated RECIPE[:N]
+#            stages; N: the paper maps' pairs count N times in that stage's data [1]
 #   CAE_IMAGES, CAE_EPOCHS, LSTM_EPOCHS [the recipe's]   (smoke tests: make them tiny)
 #   EVAL_MAPS [20] EVAL_PAIRS [500] TABLE3_PAIRS [10000] PERTURB_MAPS [20] PERTURB_PAIRS [500]
 #   ATTEMPTS [8: every evaluation also with up to 8 symmetric recalls per query, as the
@@ -44,7 +46,7 @@ MAPS="${MAPS:-1000}" PAIRS="${PAIRS:-100}" NODES="${NODES:-32}" MAP_SEED="${MAP_
 FILTER="${FILTER:-resample}" SAMPLING="${SAMPLING:-mixed}"
 PAPER_MAP_PAIRS="${PAPER_MAP_PAIRS:-2000}"
 WORKERS="${WORKERS:-0}" RECIPE="${RECIPE:-models/configs/general.yaml}"
-FINETUNE_RECIPE="${FINETUNE_RECIPE-models/configs/general_finetune.yaml}"
+FINETUNES="${FINETUNES-models/configs/general_finetune.yaml models/configs/general_finetune_paper.yaml:3 models/configs/general_finetune_paper_cw20.yaml:8}"
 THREADS="${THREADS:-$(nproc)}" NICE="${NICE:-10}"
 CAE_IMAGES="${CAE_IMAGES:-}" CAE_EPOCHS="${CAE_EPOCHS:-}" LSTM_EPOCHS="${LSTM_EPOCHS:-}"
 EVAL_MAPS="${EVAL_MAPS:-20}" EVAL_PAIRS="${EVAL_PAIRS:-500}" TABLE3_PAIRS="${TABLE3_PAIRS:-10000}"
@@ -92,11 +94,14 @@ train_lstm() {
     $(opt --epochs "$LSTM_EPOCHS") $(resume "$WORK/lstm")
 }
 
-finetune_lstm() {
+finetune_lstm() {  # finetune_lstm RECIPE PAPER_REPEATS FROM_RUN OUT_RUN
+  local data=("$DATA/dataset") i
+  if [ "$PAPER_MAP_PAIRS" -gt 0 ]; then
+    for ((i = 0; i < $2; i++)); do data+=("$DATA/paper_maps"); done
+  fi
   # shellcheck disable=SC2046
-  lp train lstm --config "$FINETUNE_RECIPE" --data "${datasets[@]}" \
-    --init "$WORK/lstm/model.pt" --out "$WORK/lstm_finetune" --threads "$THREADS" \
-    --no-progress $(resume "$WORK/lstm_finetune")
+  lp train lstm --config "$1" --data "${data[@]}" --init "$3/model.pt" --out "$4" \
+    --threads "$THREADS" --no-progress $(resume "$4")
 }
 
 evaluate() {  # evaluate MODEL OUT_ROOT: one recall per query, then ATTEMPTS (-> *_attempts)
@@ -124,12 +129,13 @@ command="MAPS=$MAPS PAIRS=$PAIRS SAMPLING=$SAMPLING NODES=$NODES FILTER=$FILTER"
 command+=" PAPER_MAP_PAIRS=$PAPER_MAP_PAIRS"
 command+=" MAP_SEED=$MAP_SEED${CAE_IMAGES:+ CAE_IMAGES=$CAE_IMAGES}"
 command+="${CAE_EPOCHS:+ CAE_EPOCHS=$CAE_EPOCHS}${LSTM_EPOCHS:+ LSTM_EPOCHS=$LSTM_EPOCHS}"
-command+=" scripts/train_general.sh"
+command+=" FINETUNES=\"$FINETUNES\" scripts/train_general.sh"
 
 ship() {
   mkdir -p "$OUT_MODEL"
   cp "$final/model.pt" "$OUT_MODEL/model.pt"
-  for run in lstm lstm_finetune; do   # lstm_learning_curve.png, lstm_finetune_... (if run)
+  for run in "${runs[@]}"; do   # lstm_learning_curve.png, lstm_finetune_..., ...
+    run="$(basename "$run")"
     for f in learning_curve.csv learning_curve.png recipe.yaml; do
       [ -f "$WORK/$run/$f" ] && cp "$WORK/$run/$f" "$OUT_MODEL/${run}_$f"
     done
@@ -142,7 +148,7 @@ ship() {
     "$root" scripts/general_model_card.py --work "$WORK" --lstm-run "$final" \
     --model "$OUT_MODEL" \
     --baseline "$BASELINE" --data "${datasets[@]}" \
-    --recipe "$RECIPE${FINETUNE_RECIPE:+, then $FINETUNE_RECIPE}" \
+    --recipe "$RECIPE${FINETUNES:+, then $FINETUNES}" \
     --command "$command"
 }
 
@@ -166,10 +172,17 @@ fi
 step cae train_cae
 step lstm train_lstm
 final="$WORK/lstm"                 # the LSTM that is evaluated and shipped
-if [ -n "$FINETUNE_RECIPE" ]; then
-  step lstm_finetune finetune_lstm
-  final="$WORK/lstm_finetune"
-fi
+runs=("$final")
+stage=1
+for spec in $FINETUNES; do
+  name="lstm_finetune$([ "$stage" -gt 1 ] && echo "$stage" || true)"
+  repeats="${spec##*:}"
+  [ "$repeats" = "$spec" ] && repeats=1
+  step "$name" finetune_lstm "${spec%%:*}" "$repeats" "$final" "$WORK/$name"
+  final="$WORK/$name"
+  runs+=("$final")
+  stage=$((stage + 1))
+done
 step eval evaluate "$final/model.pt" "$WORK/eval"
 if [ -f "$BASELINE/model.pt" ]; then
   step eval_baseline evaluate "$BASELINE/model.pt" "$WORK/eval_baseline"

@@ -23,7 +23,7 @@ import numpy as np
 
 from lstm_planner_core.cli import UserError
 # The default model is chosen in one place (models.py); re-exported for cli_benchmark.
-from lstm_planner_core.models import SHIPPED_MODEL_NAMES, default_model_dir  # noqa: F401
+from lstm_planner_core.models import default_model_dir
 from lstm_planner_core.occupancy_map import BlockingConfig, OccupancyMap
 from lstm_planner_core.planner_types import PlanResult
 from lstm_planner_core.plotting import draw_occupancy, pyplot, save_figure

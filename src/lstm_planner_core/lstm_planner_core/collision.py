@@ -4,8 +4,9 @@ The rule (one for every case, corner grazing included): a point or segment touch
 whose *closed* square contains one of its points. A segment is free only if every cell it
 touches is free and inside the grid; so a segment that passes exactly through a grid corner
 touches all four cells around it, and one that runs exactly along a grid line touches the cells
-on both sides (within a tolerance of 1e-9 cells). This is conservative (a robot grazing an obstacle's corner collides), exact
-(no sampling gaps), and vectorised over many segments at once.
+on both sides (within a tolerance of 1e-9 cells). This is conservative (a robot grazing an
+obstacle's corner collides), exact (no sampling gaps), and vectorised over many segments at
+once.
 
 All inputs here are in continuous *cell* coordinates ``(col, row)``; use
 :meth:`OccupancyMap.world_to_cell` first, or the ``*_m`` helpers that take world metres.

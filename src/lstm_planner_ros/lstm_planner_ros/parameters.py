@@ -16,7 +16,7 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
-from lstm_planner_core.models import SHIPPED_MODEL_NAMES, choose_model  # noqa: F401
+from lstm_planner_core.models import choose_model
 from lstm_planner_core.occupancy_map import BlockingConfig
 from lstm_planner_core.planner import PlannerConfig
 from lstm_planner_core.symmetric_recall import MAX_ATTEMPTS
