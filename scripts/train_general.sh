@@ -29,8 +29,9 @@
 #   PAPER_MAP_PAIRS [2000]
 #   WORKERS [0 = all cores]
 #   RECIPE [models/configs/general.yaml] THREADS [all cores] NICE [10]
-#   FINETUNES [the three stages below; empty: no fine-tuning]: space-separated RECIPE[:N]
-#            stages; N: the paper maps' pairs count N times in that stage's data [1]
+#   FINETUNES [models/configs/general_finetune.yaml, then general_finetune_paper.yaml:3;
+#            empty: no fine-tuning]: space-separated RECIPE[:N] stages; N: the paper maps'
+#            pairs count N times in that stage's data [1]
 #   CAE_IMAGES, CAE_EPOCHS, LSTM_EPOCHS [the recipe's]   (smoke tests: make them tiny)
 #   EVAL_MAPS [20] EVAL_PAIRS [500] TABLE3_PAIRS [10000] PERTURB_MAPS [20] PERTURB_PAIRS [500]
 #   ATTEMPTS [8: every evaluation also with up to 8 symmetric recalls per query, as the
@@ -46,7 +47,8 @@ MAPS="${MAPS:-1000}" PAIRS="${PAIRS:-100}" NODES="${NODES:-32}" MAP_SEED="${MAP_
 FILTER="${FILTER:-resample}" SAMPLING="${SAMPLING:-mixed}"
 PAPER_MAP_PAIRS="${PAPER_MAP_PAIRS:-2000}"
 WORKERS="${WORKERS:-0}" RECIPE="${RECIPE:-models/configs/general.yaml}"
-FINETUNES="${FINETUNES-models/configs/general_finetune.yaml models/configs/general_finetune_paper.yaml:3 models/configs/general_finetune_paper_cw20.yaml:8}"
+default_finetunes="models/configs/general_finetune.yaml models/configs/general_finetune_paper.yaml:3"
+FINETUNES="${FINETUNES-$default_finetunes}"
 THREADS="${THREADS:-$(nproc)}" NICE="${NICE:-10}"
 CAE_IMAGES="${CAE_IMAGES:-}" CAE_EPOCHS="${CAE_EPOCHS:-}" LSTM_EPOCHS="${LSTM_EPOCHS:-}"
 EVAL_MAPS="${EVAL_MAPS:-20}" EVAL_PAIRS="${EVAL_PAIRS:-500}" TABLE3_PAIRS="${TABLE3_PAIRS:-10000}"
