@@ -55,11 +55,13 @@ ROOM_VISIT = np.array([[0.46, 0.5], [0.54, 0.5]])
 class StraightLine:
     """The network that always proposes the straight line start -> goal."""
 
+    attempts = 1
+
     def __init__(self) -> None:
         self.calls: list[int] = []
 
-    def propose(self, context: MapContext, starts_m: np.ndarray,
-                goals_m: np.ndarray) -> list[np.ndarray]:
+    def propose(self, context: MapContext, starts_m: np.ndarray, goals_m: np.ndarray,
+                attempt: int = 0) -> list[np.ndarray]:
         self.calls.append(starts_m.shape[0])
         return [np.stack([s, 0.5 * (s + g), g]) for s, g in zip(starts_m, goals_m)]
 
@@ -67,26 +69,48 @@ class StraightLine:
 class ViaPoints:
     """Proposes start -> fixed via points [K, 2] -> goal."""
 
+    attempts = 1
+
     def __init__(self, via_m: np.ndarray) -> None:
         self.via = np.asarray(via_m, dtype=np.float64).reshape(-1, 2)
 
-    def propose(self, context: MapContext, starts_m: np.ndarray,
-                goals_m: np.ndarray) -> list[np.ndarray]:
+    def propose(self, context: MapContext, starts_m: np.ndarray, goals_m: np.ndarray,
+                attempt: int = 0) -> list[np.ndarray]:
         return [np.concatenate([s[None], self.via, g[None]]) for s, g in zip(starts_m, goals_m)]
 
 
 class Garbage:
     """Proposes NaN, empty and wrongly shaped paths."""
 
-    def propose(self, context: MapContext, starts_m: np.ndarray,
-                goals_m: np.ndarray) -> list[object]:
+    attempts = 1
+
+    def propose(self, context: MapContext, starts_m: np.ndarray, goals_m: np.ndarray,
+                attempt: int = 0) -> list[object]:
         kinds = [np.full((5, 2), np.nan), np.zeros((0, 2)), "not a path", np.ones(3)]
         return [kinds[i % len(kinds)] for i in range(starts_m.shape[0])]
 
 
+class ThirdTimeLucky:
+    """Attempts 0 and 1: the straight line; attempt 2 and later: over the wall's top (free)."""
+
+    attempts = 4
+
+    def __init__(self) -> None:
+        self.calls: list[tuple[int, int]] = []
+
+    def propose(self, context: MapContext, starts_m: np.ndarray, goals_m: np.ndarray,
+                attempt: int = 0) -> list[np.ndarray]:
+        self.calls.append((attempt, starts_m.shape[0]))
+        via = np.array([0.0, 0.85]) if attempt >= 2 else None
+        return [np.stack([s, 0.5 * (s + g) if via is None else via, g])
+                for s, g in zip(starts_m, goals_m)]
+
+
 class Raises:
-    def propose(self, context: MapContext, starts_m: np.ndarray,
-                goals_m: np.ndarray) -> list[np.ndarray]:
+    attempts = 1
+
+    def propose(self, context: MapContext, starts_m: np.ndarray, goals_m: np.ndarray,
+                attempt: int = 0) -> list[np.ndarray]:
         raise RuntimeError("network exploded")
 
 
@@ -453,3 +477,28 @@ def test_any_collision_per_path_in_one_reduction():
                 np.zeros(5, bool), np.array([False, False, True])]
     assert _any_per_path(verdicts) == [bool(v.any()) for v in verdicts]
     assert _any_per_path([]) == []
+
+
+def test_the_planner_asks_for_the_next_attempt_only_while_the_proposal_collides() -> None:
+    occ = wall_map()
+    starts = np.array([START, [-0.7, 0.8], START])       # the second is free straight away
+    goals = np.array([GOAL, [0.7, 0.8], GOAL])
+    proposer = ThirdTimeLucky()
+    results = LearnedPlanner(proposer, FAST).plan_batch(occ, starts, goals)
+    assert proposer.calls == [(0, 3), (1, 2), (2, 2)]    # the free query is not asked again
+    for start, goal, result in zip(starts, goals, results):
+        assert_valid(result, occ, start, goal)
+        assert result.source == PathSource.NETWORK
+    assert np.array_equal(results[0].path_m, np.array([START, [0.0, 0.85], GOAL]))
+    assert results[1].path_m.shape == (3, 2)              # its own straight line
+    # Fewer attempts than it takes: the first proposal is repaired.
+    proposer = ThirdTimeLucky()
+    config = replace(FAST, network_attempts=2)
+    result = LearnedPlanner(proposer, config).plan(occ, START, GOAL)
+    assert proposer.calls == [(0, 1), (1, 1)]
+    assert_valid(result, occ, START, GOAL)
+    assert result.source == PathSource.REPAIR
+    # A proposer that makes one proposal is never asked for a second.
+    line = StraightLine()
+    LearnedPlanner(line, FAST).plan(occ, START, GOAL)
+    assert line.calls == [1]

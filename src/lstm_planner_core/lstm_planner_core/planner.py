@@ -7,14 +7,14 @@
    START_OUTSIDE_MAP (GOAL_OUTSIDE_MAP), a start (goal) touching a blocked cell gives
    START_OCCUPIED (GOAL_OCCUPIED).
 2. The network stage (a :class:`PathProposer`; the real one recalls with the CAE + LSTM in the
-   network frame of :mod:`lstm_planner_core.frames`) proposes a path in world metres; where
-   that path collides, it recalls the query again on the mirrored or rotated map, up to
-   ``network_attempts`` recalls (:mod:`lstm_planner_core.symmetric_recall`), and proposes the
-   first free one.
+   network frame of :mod:`lstm_planner_core.frames`) proposes a path in world metres.
 3. The proposal, pinned to the exact start and goal, is checked on the *full-resolution* map as
    given, with the exact closed-square rule of :mod:`lstm_planner_core.collision`, in two
    tiers with that rule's verdict: the expert's conservative cell walk clears most segments in
-   microseconds, and the exact check decides every segment it flags.
+   microseconds, and the exact check decides every segment it flags. While it collides, the
+   proposer is asked for its next attempt (the real one: the query recalled on the mirrored or
+   rotated map, :mod:`lstm_planner_core.symmetric_recall`), up to ``network_attempts``, each
+   checked alike; the first free one is kept, else the first proposal goes on.
    Free: source NETWORK, as the network made it (it keeps the clearance the network learned
    from its teacher); pruned by checked shortcuts only when ``shortcut_network`` is on.
 4. Otherwise, with repair on, every colliding stretch is replaced by an RRT-Connect path
@@ -64,9 +64,9 @@ from lstm_planner_core.expert import CellWalkChecker as ConservativeChecker
 from lstm_planner_core.frames import NetworkFrame
 from lstm_planner_core.occupancy_map import BlockingConfig, OccupancyMap
 from lstm_planner_core.planner_types import PathSource, PlanResult, PlanStatus
-from lstm_planner_core.recall import BatchRecallResult, RecallConfig, Recaller
+from lstm_planner_core.recall import RecallConfig, Recaller
 from lstm_planner_core.symmetric_recall import (MAX_ATTEMPTS, SymmetricContexts, check_attempts,
-                                                recall_until_free)
+                                                first_free, recall_under)
 
 LOG = logging.getLogger(__name__)
 
@@ -293,16 +293,25 @@ class MapContext:
 
 
 class PathProposer(Protocol):
-    """The network stage of the planner (the seam that tests use to inject bad proposals)."""
+    """The network stage of the planner (the seam that tests use to inject bad proposals).
 
-    def propose(self, context: MapContext, starts_m: np.ndarray,
-                goals_m: np.ndarray) -> Sequence[np.ndarray]:
+    Attributes:
+        attempts: how many different proposals it can make per query (attempt ``0`` to
+            ``attempts - 1``); 1 when it always proposes the same.
+    """
+
+    attempts: int
+
+    def propose(self, context: MapContext, starts_m: np.ndarray, goals_m: np.ndarray,
+                attempt: int = 0) -> Sequence[np.ndarray]:
         """Propose one path per query, all queries of one map at once.
 
         Args:
             context: the map's cached context (image, frame, ``extras`` for per-map state).
             starts_m: float64 ``[N, 2]`` starts (world metres, inside the map and free).
             goals_m: float64 ``[N, 2]`` goals (world metres, inside the map and free).
+            attempt: which proposal (``0 <= attempt < attempts``); the planner asks for the
+                next one for the queries whose proposal collided.
 
         Returns:
             N arrays float ``[T_i, 2]`` in world metres, start first and goal last; the planner
@@ -319,15 +328,15 @@ class NetworkProposer:
     Per map, the CAE code of the map's network image and the constant gate input it gives are
     computed once and kept in the map context (for each symmetry the attempts use, on first
     use). All queries of one call are recalled in one batched pass (a single query is a batch
-    of one: the same engine, the same path); with ``network_attempts > 1`` the queries whose
-    path the exact check finds colliding are recalled again, mirrored or rotated, in one pass
-    per attempt (:func:`lstm_planner_core.symmetric_recall.recall_until_free`). The goal
+    of one: the same engine, the same path); attempt ``k`` recalls them on the map under the
+    ``k``-th symmetry of :data:`lstm_planner_core.symmetric_recall.PROPOSAL_ORDER`. The goal
     threshold is ``goal_tolerance_m`` in network units, but never below one network cell,
     the finest distance the network can resolve on a large map; the node that comes within
     it is replaced by the goal.
     """
 
     _EXTRAS_KEY = "recall_contexts"
+    attempts = MAX_ATTEMPTS
 
     def __init__(self, model: PathModel, config: PlannerConfig = PlannerConfig()) -> None:
         self.model = model
@@ -368,31 +377,20 @@ class NetworkProposer:
                 self._recallers[threshold] = recaller
             return recaller
 
-    def propose(self, context: MapContext, starts_m: np.ndarray,
-                goals_m: np.ndarray) -> list[np.ndarray]:
-        """Recall one path per query (world metres), the first free one of up to
-        ``network_attempts`` recalls."""
+    def propose(self, context: MapContext, starts_m: np.ndarray, goals_m: np.ndarray,
+                attempt: int = 0) -> list[np.ndarray]:
+        """Recall one path per query (world metres), all queries in one batched pass, on the
+        map under attempt ``attempt``'s symmetry."""
         recaller = self._recaller(context.frame)
         contexts = context.extras.get(self._EXTRAS_KEY)
         if contexts is None:
             contexts = SymmetricContexts(recaller, context.image, context.frame)
             context.extras[self._EXTRAS_KEY] = contexts
         frame = context.frame
-
-        def world_paths(batch: BatchRecallResult) -> list[np.ndarray]:
-            world = frame.net_to_world(batch.paths)      # one transform for the padded batch
-            return [world[i, :n] for i, n in enumerate(batch.lengths.tolist())]
-
-        def is_free(batch: BatchRecallResult, rows: np.ndarray) -> np.ndarray:
-            if self.config.network_attempts == 1:     # no second attempt: the planner checks
-                return np.ones(len(rows), dtype=bool)
-            pinned = _pin_endpoints_many(world_paths(batch), starts_m[rows], goals_m[rows])
-            return ~np.array(_any_per_path(context.segments_blocked_many(pinned)), dtype=bool)
-
-        chosen = recall_until_free(recaller, contexts, frame.world_to_net(starts_m),
-                                   frame.world_to_net(goals_m), is_free,
-                                   self.config.network_attempts)
-        return world_paths(chosen.paths)
+        batch = recall_under(recaller, contexts, frame.world_to_net(starts_m),
+                             frame.world_to_net(goals_m), attempt)
+        world = frame.net_to_world(batch.paths)      # one transform for the padded batch
+        return [world[i, :n] for i, n in enumerate(batch.lengths.tolist())]
 
 
 def _torch_device(device: str) -> str:
@@ -556,19 +554,8 @@ class LearnedPlanner:
                     for _ in range(n)]
         queries = self._validate(context, starts, goals)
         todo = [i for i, q in enumerate(queries) if q.rejection is None]
-        proposals: list[np.ndarray] = []
-        if todo:
-            proposals = list(self.proposer.propose(
-                context, np.stack([queries[i].start_m for i in todo]),
-                np.stack([queries[i].goal_m for i in todo])))
-            if len(proposals) != len(todo):
-                raise RuntimeError(f"the proposer returned {len(proposals)} paths for "
-                                   f"{len(todo)} queries")
-        pinned = dict(zip(todo, _pin_endpoints_many(
-            proposals, [queries[i].start_m for i in todo], [queries[i].goal_m for i in todo])))
-        verdicts = context.segments_blocked_many([pinned[i] for i in todo])
-        bad_of = dict(zip(todo, verdicts))
-        collides_of = dict(zip(todo, _any_per_path(verdicts)))
+        pinned, bad_of, collides_of = self._propose(
+            context, {i: (queries[i].start_m, queries[i].goal_m) for i in todo})
         shared_s = (time.perf_counter() - t0) / n
         results: list[PlanResult] = []
         for i, query in enumerate(queries):
@@ -580,6 +567,37 @@ class LearnedPlanner:
                                   collides_of[i], repair)
             results.append(_with_time(result, shared_s + time.perf_counter() - t_query))
         return results
+
+    def _propose(self, context: MapContext, ends: dict[int, tuple[np.ndarray, np.ndarray]]
+                 ) -> tuple[dict[int, np.ndarray], dict[int, np.ndarray], dict[int, bool]]:
+        """The checked proposal of each valid query ``{index: (start, goal)}``: the first free
+        one of up to ``network_attempts`` (else the first), pinned; its per-segment verdicts;
+        whether it collides. All queries of an attempt in one ``propose`` call."""
+        index = list(ends)
+        starts = np.array([ends[i][0] for i in index]).reshape(-1, 2)
+        goals = np.array([ends[i][1] for i in index]).reshape(-1, 2)
+        pinned: dict[int, np.ndarray] = {}
+        bad_of: dict[int, np.ndarray] = {}
+        collides_of: dict[int, bool] = {}
+
+        def try_attempt(k: int, rows: np.ndarray) -> np.ndarray:
+            proposals = list(self.proposer.propose(context, starts[rows], goals[rows],
+                                                   attempt=k))
+            if len(proposals) != len(rows):
+                raise RuntimeError(f"the proposer returned {len(proposals)} paths for "
+                                   f"{len(rows)} queries")
+            paths = _pin_endpoints_many(proposals, starts[rows], goals[rows])
+            verdicts = context.segments_blocked_many(paths)
+            collides = _any_per_path(verdicts)
+            for j, r in enumerate(rows.tolist()):
+                if k == 0 or not collides[j]:          # the first, replaced by a free one
+                    i = index[r]
+                    pinned[i], bad_of[i], collides_of[i] = paths[j], verdicts[j], collides[j]
+            return ~np.array(collides, dtype=bool)
+
+        attempts = min(self.config.network_attempts, self.proposer.attempts)
+        first_free(len(index), attempts, try_attempt)
+        return pinned, bad_of, collides_of
 
     def _context_or_error(self, occupancy: Any) -> tuple[MapContext | None, str]:
         if not isinstance(occupancy, OccupancyMap):

@@ -96,9 +96,49 @@ def check_attempts(attempts: object) -> int:
     return int(attempts)
 
 
-def _transformed_back(batch: BatchRecallResult, symmetry: SquareSymmetry) -> BatchRecallResult:
+def recall_under(recaller: Recaller, contexts: SymmetricContexts, starts: np.ndarray,
+                 goals: np.ndarray, attempt: int) -> BatchRecallResult:
+    """Recall ``[B, 2] -> [B, 2]`` (network frame) on the map under the symmetry of attempt
+    ``attempt`` (:data:`PROPOSAL_ORDER`; 0 = as it is), the paths transformed back."""
+    symmetry = PROPOSAL_ORDER[attempt]
+    batch = recaller.recall_batch(symmetry.points(np.asarray(starts, dtype=np.float64)),
+                                  symmetry.points(np.asarray(goals, dtype=np.float64)),
+                                  contexts=contexts.get(attempt))
+    if attempt == 0:
+        return batch
     return BatchRecallResult(paths=symmetry.inverse().points(batch.paths), lengths=batch.lengths,
                              reached_goal=batch.reached_goal, steps=batch.steps)
+
+
+def first_free(count: int, attempts: int,
+               try_attempt: Callable[[int, np.ndarray], np.ndarray]) -> tuple[np.ndarray,
+                                                                                np.ndarray]:
+    """The attempt loop: attempt 0 for all ``count`` queries, then attempt ``k`` for the queries
+    whose every earlier attempt collided, up to ``attempts`` in all.
+
+    Args:
+        try_attempt: ``try_attempt(k, rows)`` makes attempt ``k`` for queries ``rows`` (int
+            ``[b]``) and returns bool ``[b]``: which came out free.
+
+    Returns:
+        int64 ``[count]`` each query's first free attempt (-1: none), and int64 ``[count]`` the
+        attempts made per query.
+
+    Raises:
+        ValueError: attempts out of range.
+    """
+    attempts = check_attempts(attempts)
+    chosen = np.full(count, -1, dtype=np.int64)
+    made = np.zeros(count, dtype=np.int64)
+    pending = np.arange(count)
+    for k in range(attempts):
+        if pending.size == 0:
+            break
+        free = np.asarray(try_attempt(k, pending), dtype=bool)
+        made[pending] += 1
+        chosen[pending[free]] = k
+        pending = pending[~free]
+    return chosen, made
 
 
 def recall_until_free(recaller: Recaller, contexts: SymmetricContexts, starts: np.ndarray,
@@ -116,36 +156,32 @@ def recall_until_free(recaller: Recaller, contexts: SymmetricContexts, starts: n
     Raises:
         ValueError: attempts out of range.
     """
-    attempts = check_attempts(attempts)
     s = np.asarray(starts, dtype=np.float64)
     g = np.asarray(goals, dtype=np.float64)
     if s.ndim != 2 or s.shape[1:] != (2,) or g.shape != s.shape:
         raise RecallError(f"starts and goals must both be [B, 2], got {s.shape} and {g.shape}")
-    first = recaller.recall_batch(s, g, contexts=contexts.get(0))
-    every = np.arange(len(first))
-    free = np.asarray(is_free(first, every), dtype=bool).copy()
+    rounds: dict[int, tuple[np.ndarray, BatchRecallResult]] = {}
+
+    def try_attempt(k: int, rows: np.ndarray) -> np.ndarray:
+        batch = recall_under(recaller, contexts, s[rows], g[rows], k)
+        rounds[k] = (rows, batch)
+        return is_free(batch, rows)
+
+    chosen, made = first_free(s.shape[0], attempts, try_attempt)
+    first = rounds[0][1] if rounds else recaller.recall_batch(s, g, contexts=contexts.get(0))
     paths, lengths = first.paths.copy(), first.lengths.copy()
     reached, steps = first.reached_goal.copy(), first.steps.copy()
-    attempt = np.zeros(len(first), dtype=np.int64)
-    recalls = np.ones(len(first), dtype=np.int64)
-    pending = every[~free]
-    for k in range(1, attempts):
-        if pending.size == 0:
-            break
-        symmetry = PROPOSAL_ORDER[k]
-        batch = _transformed_back(recaller.recall_batch(
-            symmetry.points(s[pending]), symmetry.points(g[pending]), contexts=contexts.get(k)),
-            symmetry)
-        ok = np.asarray(is_free(batch, pending), dtype=bool)
-        recalls[pending] += 1
-        rows = pending[ok]
-        paths[rows], lengths[rows] = batch.paths[ok], batch.lengths[ok]
-        reached[rows], steps[rows] = batch.reached_goal[ok], batch.steps[ok]
-        attempt[rows], free[rows] = k, True
-        pending = pending[~ok]
-    chosen = BatchRecallResult(paths=paths, lengths=lengths, reached_goal=reached, steps=steps)
-    return AttemptedRecall(paths=chosen, attempt=attempt, free=free, recalls=recalls)
+    for k, (rows, batch) in rounds.items():
+        take = chosen[rows] == k
+        if k == 0 or not take.any():
+            continue
+        dst = rows[take]
+        paths[dst], lengths[dst] = batch.paths[take], batch.lengths[take]
+        reached[dst], steps[dst] = batch.reached_goal[take], batch.steps[take]
+    result = BatchRecallResult(paths=paths, lengths=lengths, reached_goal=reached, steps=steps)
+    return AttemptedRecall(paths=result, attempt=np.maximum(chosen, 0), free=chosen >= 0,
+                           recalls=made)
 
 
 __all__ = ["PROPOSAL_ORDER", "MAX_ATTEMPTS", "FreeCheck", "SymmetricContexts", "AttemptedRecall",
-           "check_attempts", "recall_until_free"]
+           "check_attempts", "recall_under", "first_free", "recall_until_free"]
