@@ -7,7 +7,9 @@ path with the caller's exact check, and recalls only the queries whose path coll
 under the next symmetry of :data:`PROPOSAL_ORDER`, up to ``attempts`` recalls in all; each
 query keeps its first free path (else its first path). Every path comes from the network;
 the check only chooses among them (measured on 10 unseen paper-generator maps with
-models/general: 80.0% free with one recall, 96.2% with any of 8).
+models/general: 80.0% free with one recall, 96.2% with any of 8). The evaluation uses
+:func:`recall_until_free`; the planner runs the same loop (:func:`first_free`) with its own
+check over its proposer's attempts (each one :func:`recall_under`).
 
 Deterministic: the order is fixed and each recall is. The symmetries map the network grid onto
 itself cell by cell (:mod:`lstm_planner_core.symmetry`), so a transformed path is exactly the
