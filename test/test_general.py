@@ -21,7 +21,7 @@ from lstm_planner_core.environments import (ENVIRONMENT_PRESETS, GOAL_REGION, ST
                                             generate_environment, perturb_environment,
                                             rasterise, staircase)
 from lstm_planner_core.evaluate import MapEvaluation, paths_free_world, success_summary
-from lstm_planner_core.models import choose_model, default_model_dir
+from lstm_planner_core.models import choose_model, default_model_dir, general_beats_paper
 from lstm_planner_core.networks import ConfigError
 from lstm_planner_core.occupancy_map import OccupancyMap
 from lstm_planner_core.symmetry import SYMMETRIES, SYMMETRY, augmentation
@@ -249,3 +249,55 @@ def test_default_model_is_general_only_when_it_beats_paper(tmp_path):
     assert choose_model(root).path == general
     assert default_model_dir([tmp_path / "nowhere", root]) == general
     assert default_model_dir([tmp_path / "nowhere"]) == tmp_path / "nowhere" / "paper"
+
+
+def test_model_card_reports_one_recall_and_attempts(tmp_path, monkeypatch):
+    """scripts/general_model_card.py on hand-made evaluation summaries: both sets of figures
+    reach metrics.json and the card, each with its own targets."""
+    import importlib.util
+    import sys
+
+    root = Path(__file__).resolve().parents[1]
+    spec = importlib.util.spec_from_file_location("general_model_card",
+                                                  root / "scripts" / "general_model_card.py")
+    card = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(card)
+
+    def summary(out: Path, key: str, mean: float, attempts: int, queries: int = 10_000) -> None:
+        out.mkdir(parents=True)
+        payload = {"attempts": attempts, "map_count": 20, "queries": queries,
+                   "min_success_rate": mean - 0.1, "median_success_rate": mean,
+                   "mean_success_rate": mean, "pooled_success_rate": mean}
+        (out / "summary.json").write_text(json.dumps({key: payload}))
+
+    work = tmp_path / "work"
+    for where, scale in (("eval", 1.0), ("eval_baseline", 0.2)):
+        for name, key, one, many in (("unseen", "unseen", 0.8, 0.97),
+                                     ("unseen_varied", "unseen", 0.7, 0.96),
+                                     ("unseen_varied_anywhere", "unseen_anywhere", 0.75, 0.92),
+                                     ("table3_paper_maps", "table3", 0.9, 0.95)):
+            summary(work / where / name, key, one * scale, 1)
+            summary(work / where / (name + "_attempts"), key, many * scale, 8)
+    (work / "eval" / "perturb_attempts").mkdir(parents=True)
+    (work / "eval" / "perturb_attempts" / "summary.json").write_text(json.dumps({"perturb": {
+        "attempts": 8, "map_index": 0, "rows": [
+            {"max_shift_m": 0.1, "maps": 2, "queries": 10, "collision_rate": 0.005,
+             "collision_rate_std": 0.0}]}}))
+    model = tmp_path / "general"
+    model.mkdir()
+    (model / "model.pt").write_bytes(b"x")
+    monkeypatch.setattr(sys, "argv", ["card", "--work", str(work), "--model", str(model)])
+    assert card.main() == 0
+    metrics = json.loads((model / "metrics.json").read_text())
+    assert metrics["unseen"]["mean_success_rate"] == 0.8
+    assert metrics["unseen_attempts"]["attempts"] == 8
+    targets = metrics["targets"]
+    assert targets["unseen_same_generator_cs_cg_mean >= 0.95"]["met"] is False
+    assert targets["unseen_same_generator_cs_cg_mean >= 0.95 [8 attempts]"]["met"] is True
+    assert targets["perturb_0.1m_collision <= 0.01"]["met"] is None          # not measured
+    assert targets["perturb_0.1m_collision <= 0.01 [8 attempts]"]["met"] is True
+    text = (model / "MODEL_CARD.md").read_text()
+    assert "| unseen, varied generator, Cs -> Cg, 8 attempts | 20 | 10000 |" in text
+    assert "96.00%" in text and "up to 8 attempts" in text
+    ok, reason = general_beats_paper(model)           # what the card's metrics.json decides
+    assert ok and "80.00% > paper 16.00%" in reason
