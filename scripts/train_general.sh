@@ -107,8 +107,9 @@ finetune_lstm() {  # finetune_lstm RECIPE PAPER_REPEATS FROM_RUN OUT_RUN
 }
 
 evaluate() {  # evaluate MODEL OUT_ROOT: one recall per query, then ATTEMPTS (-> *_attempts)
-  local model="$1" out="$2" attempts suffix
-  for attempts in 1 "$ATTEMPTS"; do
+  local model="$1" out="$2" attempts suffix settings=(1)
+  if [ "$ATTEMPTS" != 1 ]; then settings+=("$ATTEMPTS"); fi
+  for attempts in "${settings[@]}"; do
     suffix=""
     if [ "$attempts" != 1 ]; then suffix="_attempts"; fi
     lp evaluate unseen --model "$model" --preset paper --maps "$EVAL_MAPS" \
@@ -123,7 +124,6 @@ evaluate() {  # evaluate MODEL OUT_ROOT: one recall per query, then ATTEMPTS (->
     lp evaluate perturb --model "$model" --data "$perturb_data" --map-index 0 \
       --maps-per-shift "$PERTURB_MAPS" --pairs "$PERTURB_PAIRS" --attempts "$attempts" \
       --out "$out/perturb$suffix"
-    if [ "$attempts" = 1 ] && [ "$ATTEMPTS" = 1 ]; then break; fi
   done
 }
 
