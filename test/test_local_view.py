@@ -12,13 +12,15 @@ import torch
 from lstm_fixtures import (TINY_RESIDUAL, fake_samples, overfit_one_batch, random_model,
                            tiny_cae_checkpoint, tiny_config)
 from lstm_planner_core.checkpoint import load_model
-from lstm_planner_core.networks import ConfigError, PathLSTM, PathLSTMConfig, local_patches
+from lstm_planner_core.networks import (ConfigError, PathLSTM, PathLSTMConfig, cell_offsets,
+                                        grow_state_dict, local_patches)
 from lstm_planner_core.recall import RecallConfig, RecallError, Recaller
 from lstm_planner_core.training import train_lstm
 
 torch.set_num_threads(1)
 
 VIEW = dataclasses.replace(TINY_RESIDUAL, patch_size=5, patch_hidden=12)
+VIEW_OFFSET = dataclasses.replace(VIEW, patch_offset=True)
 
 
 def test_patch_cells_on_a_hand_made_image():
@@ -43,13 +45,55 @@ def test_patch_cells_on_a_hand_made_image():
         local_patches(two, points, 1)
 
 
+def test_cell_offsets_on_hand_made_points():
+    n = 10                                                # cells of 0.2 network units
+    points = torch.tensor([[0.05, -0.15],                 # column 5 at 0.25, row 4 at 0.25
+                           [-1.0, -1.0],                  # the corner cell's corner
+                           [0.19, 0.21]])                 # column 5 at 0.95, row 6 at 0.05
+    expected = [[-0.25, -0.25], [-0.5, -0.5], [0.45, -0.45]]
+    torch.testing.assert_close(cell_offsets(points, n), torch.tensor(expected), atol=1e-5,
+                               rtol=0)
+
+
 def test_config_rejects_an_even_or_negative_patch():
     for size in (2, -1):
         with pytest.raises(ConfigError, match="patch_size"):
             PathLSTMConfig(patch_size=size)
+    with pytest.raises(ConfigError, match="patch_offset"):
+        PathLSTMConfig(patch_offset=True)                 # no local view to add it to
     lstm = PathLSTM(VIEW)
     assert lstm.patch_branch.in_features == 25
     assert lstm.cells[0].input_size == VIEW.code_hidden + VIEW.path_hidden + VIEW.patch_hidden
+    assert PathLSTM(VIEW_OFFSET).patch_branch.in_features == 27
+
+
+def test_a_grown_network_recalls_what_it_grew_from():
+    model = random_model(VIEW, seed=3)
+    grown = PathLSTM(VIEW_OFFSET)
+    grown.load_state_dict(grow_state_dict(model.lstm.state_dict(), VIEW, VIEW_OFFSET))
+    assert torch.equal(grown.patch_branch.weight[:, 25:], torch.zeros(12, 2))
+    grown_model = dataclasses.replace(model, lstm=grown.eval())
+    images, starts, goals, _ = _maps_and_queries(2, 12)
+    config = RecallConfig(goal_threshold=1e-9, max_steps=8)
+    paths = []
+    for m in (model, grown_model):
+        recaller = Recaller(m, config)
+        paths.append(recaller.recall_batch(starts, goals,
+                                           contexts=recaller.context(images[0])).paths)
+    np.testing.assert_array_equal(paths[0], paths[1])
+    # The offset input is read: other weights on it give other paths.
+    with torch.no_grad():
+        grown.patch_branch.weight[:, 25:] = 1.0
+    recaller = Recaller(grown_model, config)
+    moved = recaller.recall_batch(starts, goals, contexts=recaller.context(images[0])).paths
+    assert not np.allclose(moved, paths[0])
+    # Only adding the offset input is a growth; anything else is refused.
+    for other in (dataclasses.replace(VIEW_OFFSET, patch_hidden=13),
+                  dataclasses.replace(VIEW, patch_size=3)):
+        with pytest.raises(ConfigError, match="patch_offset"):
+            grow_state_dict(model.lstm.state_dict(), VIEW, other)
+    with pytest.raises(ConfigError, match="patch_offset"):
+        grow_state_dict(grown.state_dict(), VIEW_OFFSET, VIEW)       # no shrinking either
 
 
 def _maps_and_queries(seed: int, n: int):
@@ -58,9 +102,10 @@ def _maps_and_queries(seed: int, n: int):
     return images, rng.uniform(-1, 1, (n, 2)), rng.uniform(-1, 1, (n, 2)), rng.integers(0, 3, n)
 
 
+@pytest.mark.parametrize("view", [VIEW, VIEW_OFFSET], ids=["cells", "cells+offset"])
 @pytest.mark.parametrize("dtype,tol", [("float64", 1e-5), ("float32", 2e-5)])
-def test_engine_matches_the_torch_network_over_several_maps(dtype, tol):
-    model = random_model(dataclasses.replace(VIEW, hypotheses=2), seed=4)
+def test_engine_matches_the_torch_network_over_several_maps(dtype, tol, view):
+    model = random_model(dataclasses.replace(view, hypotheses=2), seed=4)
     recaller = Recaller(model, RecallConfig(goal_threshold=1e-9, max_steps=10, dtype=dtype,
                                             engine="numpy"))
     images, starts, goals, which = _maps_and_queries(0, 30)

@@ -33,6 +33,8 @@ CONFIGS = [
     # hidden state after a path + view input)
     dataclasses.replace(TINY_RESIDUAL, patch_size=5, patch_hidden=20),
     dataclasses.replace(TINY_LSTM, num_layers=1, patch_size=3, patch_hidden=16, hypotheses=2),
+    # with the cell offset inputs (27 inputs: not a multiple of anything)
+    dataclasses.replace(TINY_RESIDUAL, patch_size=5, patch_hidden=20, patch_offset=True),
 ]
 
 

@@ -222,22 +222,31 @@ def test_cli_train_lstm_on_several_datasets(tmp_path, capsys):
     assert model.lstm.config.patch_size == 3
     both = "+".join(manifest_hash(d) for d in dirs)
     assert model.data_manifest == hashlib.sha256(both.encode()).hexdigest()
+
+    def fine_tune(text: str, name: str) -> int:
+        """Fine-tune the run with the recipe ``text`` into ``name``: the exit status."""
+        (tmp_path / f"{name}.yaml").write_text(text)
+        return cli.main(["train", "lstm", "--config", str(tmp_path / f"{name}.yaml"), "--data",
+                         *dirs, "--init", str(tmp_path / "run" / "model.pt"), "--out",
+                         str(tmp_path / name), "--no-progress"])
+
     # Fine-tuning starts from those weights (and that run's CAE): zero epochs of it would be
     # the same network; one epoch at a tiny rate stays close to it.
-    tune = tmp_path / "tune.yaml"
-    tune.write_text(recipe.read_text().replace("batch_size: 4", "batch_size: 4\n"
-                                               "  learning_rate: 1.0e-9"))
-    assert cli.main(["train", "lstm", "--config", str(tune), "--data", *dirs, "--init",
-                     str(tmp_path / "run" / "model.pt"), "--out", str(tmp_path / "tuned"),
-                     "--no-progress"]) == 0
+    tune = recipe.read_text().replace("batch_size: 4", "batch_size: 4\n  learning_rate: 1.0e-9")
+    assert fine_tune(tune, "tuned") == 0
     tuned = load_model(tmp_path / "tuned")
     for name, value in model.lstm.state_dict().items():
         assert torch.allclose(tuned.lstm.state_dict()[name], value, atol=1e-6)
-    other = tmp_path / "other.yaml"
-    other.write_text(recipe.read_text().replace("patch_size: 3", "patch_size: 5"))
-    assert cli.main(["train", "lstm", "--config", str(other), "--data", *dirs, "--init",
-                     str(tmp_path / "run" / "model.pt"), "--out", str(tmp_path / "bad"),
-                     "--no-progress"]) != 0
+    # A recipe that adds the cell offset input grows the network: it starts as the one
+    # before (the new inputs' weights zero).
+    assert fine_tune(tune.replace("patch_hidden: 4", "patch_hidden: 4, patch_offset: true"),
+                     "grown") == 0
+    grown = load_model(tmp_path / "grown").lstm.patch_branch.weight.detach()
+    assert grown.shape == (4, 11)                          # 3 x 3 cells and the offset
+    assert float(grown[:, 9:].abs().max()) < 1e-6
+    torch.testing.assert_close(grown[:, :9], model.lstm.patch_branch.weight, atol=1e-6, rtol=0)
+    # Any other change of the network is refused.
+    assert fine_tune(recipe.read_text().replace("patch_size: 3", "patch_size: 5"), "bad") != 0
 
 
 def test_hypotheses_head_learns_both_routes_where_a_single_output_averages_them():

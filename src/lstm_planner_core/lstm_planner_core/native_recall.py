@@ -42,7 +42,8 @@ class Net(ctypes.Structure):
                 ("fused_t", F32P * _MAX_LAYERS), ("bias", F32P * _MAX_LAYERS),
                 ("head_t", F32P), ("head_b", F32P),
                 ("patch_size", ctypes.c_int32), ("patch_hidden", ctypes.c_int32),
-                ("patch_stride", ctypes.c_int32), ("patch_t", F32P), ("patch_b", F32P)]
+                ("patch_stride", ctypes.c_int32), ("patch_t", F32P), ("patch_b", F32P),
+                ("patch_offset", ctypes.c_int32)]
 
 
 class Queries(ctypes.Structure):
@@ -122,7 +123,7 @@ class NativeEngine:
                   hypotheses=engine.hypotheses, residual=int(engine.residual), act=act,
                   gate_stride=self._stride, head_width=head_width,
                   patch_size=engine.patch_size, patch_hidden=engine.patch_hidden,
-                  patch_stride=patch_stride)
+                  patch_stride=patch_stride, patch_offset=int(engine.patch_offset))
         for name in ("path_prev_t", "path_goal_t", "path_b", "head_t", "head_b", "patch_t",
                      "patch_b"):
             if name in self._arrays:

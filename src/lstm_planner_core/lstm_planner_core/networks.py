@@ -26,12 +26,13 @@ step from the previous node instead of the absolute node), ``hypotheses`` (K sco
 proposals, recall follows the best; trained winner-takes-all), ``patch_size`` (a local view:
 the P x P cells of the map image around the previous node feed a third branch, so that the
 network sees where the obstacle edges near it are, which the one 108-number code of the whole
-map cannot say to the centimetre on a map it never saw), other activations, other sizes.
+map cannot say to the centimetre on a map it never saw; ``patch_offset`` adds where in its cell
+the node lies), other activations, other sizes.
 """
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass, fields, replace
 from typing import Any
 
 import torch
@@ -168,6 +169,10 @@ class PathLSTMConfig:
             centred on the previous node's cell (:func:`local_patches`) feed a third branch
             of ``patch_hidden`` units into the first LSTM layer; 0 (the paper): no local view.
         patch_hidden: units of the local view's branch (64).
+        patch_offset: the local view's branch also reads where in its cell the previous node
+            lies (:func:`cell_offsets`: two more inputs). The patch alone does not say it: a
+            node at the left edge of a one-cell passage sees the same cells as one at the right
+            edge, so it cannot tell which way to keep inside it.
     """
 
     code_size: int = CODE_SIZE
@@ -182,6 +187,7 @@ class PathLSTMConfig:
     hypotheses: int = 1
     patch_size: int = 0
     patch_hidden: int = 64
+    patch_offset: bool = False
 
     def __post_init__(self) -> None:
         for name in ("code_size", "code_hidden", "path_hidden", "hidden_size", "num_layers",
@@ -190,6 +196,8 @@ class PathLSTMConfig:
                 raise ConfigError(f"{name} must be >= 1, got {getattr(self, name)}")
         if self.patch_size < 0 or (self.patch_size and self.patch_size % 2 == 0):
             raise ConfigError(f"patch_size must be 0 or odd, got {self.patch_size}")
+        if self.patch_offset and not self.patch_size:
+            raise ConfigError("patch_offset needs a local view (patch_size > 0)")
         _check_choice("branch_activation", self.branch_activation, _ACTIVATIONS)
         _check_choice("output_mode", self.output_mode, _OUTPUT_MODES)
         if self.init_range < 0:
@@ -291,7 +299,7 @@ class PathLSTM(nn.Module):
         self.branch_act = _activation(config.branch_activation)
         first_in = config.code_hidden + config.path_hidden
         if config.patch_size:
-            self.patch_branch = nn.Linear(config.patch_size ** 2, config.patch_hidden,
+            self.patch_branch = nn.Linear(patch_inputs(config), config.patch_hidden,
                                           bias=config.bias)
             first_in += config.patch_hidden
         sizes = [first_in] + [config.hidden_size] * (config.num_layers - 1)
@@ -348,6 +356,9 @@ class PathLSTM(nn.Module):
                 raise ValueError(f"this network looks at the map around each node "
                                  f"(patch_size {self.config.patch_size}): give the images")
             patch = local_patches(images, prev, self.config.patch_size, image_index)
+            if self.config.patch_offset:
+                patch = torch.cat([patch, cell_offsets(prev, images.shape[-1]).to(patch.dtype)],
+                                  dim=1)
             x = torch.cat([x, self.branch_act(self.patch_branch(patch))], dim=1)
         h_new, c_new = [], []
         for layer, cell in enumerate(self.cells):
@@ -479,6 +490,44 @@ def local_patches(images: torch.Tensor, points: torch.Tensor, size: int,
             + cols.clamp(0, n - 1))
     values = images.reshape(-1)[flat.reshape(b, -1)]
     return torch.where(inside.reshape(b, -1), values, torch.ones_like(values))
+
+
+def cell_offsets(points: torch.Tensor, n: int) -> torch.Tensor:
+    """Where each point ``[B, 2]`` lies in its cell of an ``n x n`` image: ``(x, y)`` from the
+    cell's centre, in cells, in ``[-0.5, 0.5)`` (the cell of :func:`local_patches`, computed
+    with the same float operations in the points' dtype; the recall engines do the same). No
+    gradient flows to the points (as the cells')."""
+    scaled = (points.detach() + 1.0) * (n / 2.0)
+    return scaled - torch.floor(scaled) - 0.5
+
+
+def patch_inputs(config: PathLSTMConfig) -> int:
+    """Inputs of the local view's branch: the ``P * P`` cells, and the node's cell offset
+    (2) with ``patch_offset``; 0 without a local view."""
+    if not config.patch_size:
+        return 0
+    return config.patch_size ** 2 + (2 if config.patch_offset else 0)
+
+
+def grow_state_dict(state_dict: dict[str, torch.Tensor], old: PathLSTMConfig,
+                    new: PathLSTMConfig) -> dict[str, torch.Tensor]:
+    """Weights of an ``old`` network for a ``new`` one that only adds the cell offset input
+    (``patch_offset`` off -> on): the new inputs' weights are zero, so the grown network
+    recalls exactly what the old one did, and fine-tuning starts from there.
+
+    Raises:
+        ConfigError: the networks differ otherwise.
+    """
+    if old == new:
+        return dict(state_dict)
+    if replace(old, patch_offset=True) != new or old.patch_offset:
+        raise ConfigError(f"cannot start a {new.to_dict()} network from a {old.to_dict()} one: "
+                          f"only adding patch_offset is supported")
+    grown = dict(state_dict)
+    weight = state_dict["patch_branch.weight"]                              # [Hq, P * P]
+    grown["patch_branch.weight"] = torch.cat([weight, weight.new_zeros(weight.shape[0], 2)],
+                                             dim=1)
+    return grown
 
 
 def nearest_hypothesis(points: torch.Tensor, target: torch.Tensor) -> torch.Tensor:

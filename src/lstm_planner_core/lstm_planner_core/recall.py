@@ -236,8 +236,10 @@ class _Engine:
         self.hypotheses = cfg.hypotheses
         self.patch_size = cfg.patch_size
         self.patch_hidden = cfg.patch_hidden if cfg.patch_size else 0
+        self.patch_offset = cfg.patch_offset
         if cfg.patch_size:
-            self.patch_t = np.ascontiguousarray(sd["patch_branch.weight"].T)   # [P * P, Hq]
+            # [P * P (+ 2 cell offset inputs), Hq]
+            self.patch_t = np.ascontiguousarray(sd["patch_branch.weight"].T)
             self.patch_b = sd.get("patch_branch.bias")
             half = cfg.patch_size // 2
             offsets = np.arange(-half, half + 1)
@@ -249,18 +251,24 @@ class _Engine:
                    out: np.ndarray) -> None:
         """The local view's branch output ``out [B, Hq]`` at nodes ``prev [B, 2]``.
 
-        ``images``: float32 ``[M, N, N]``; ``image_index``: int64 ``[B]``. The cells are those
-        of :func:`~lstm_planner_core.networks.local_patches` (the same float operations in the
-        engine's dtype).
+        ``images``: float32 ``[M, N, N]``; ``image_index``: int64 ``[B]``. The cells (and
+        cell offsets) are those of :func:`~lstm_planner_core.networks.local_patches` (and
+        :func:`~lstm_planner_core.networks.cell_offsets`), the same float operations in the
+        engine's dtype.
         """
         n = images.shape[-1]
-        cell = np.floor((prev + self.dtype(1.0)) * self.dtype(n / 2.0)).astype(np.int64)
+        scaled = (prev + self.dtype(1.0)) * self.dtype(n / 2.0)
+        floored = np.floor(scaled)
+        cell = floored.astype(np.int64)
         rows = cell[:, 1, None] + self.patch_rows
         cols = cell[:, 0, None] + self.patch_cols
         inside = (rows >= 0) & (rows < n) & (cols >= 0) & (cols < n)
         flat = (image_index[:, None] * (n * n) + np.clip(rows, 0, n - 1) * n
                 + np.clip(cols, 0, n - 1))
         patch = np.where(inside, images.reshape(-1)[flat], 1.0).astype(self.dtype)
+        if self.patch_offset:
+            offset = (scaled - floored - self.dtype(0.5)).astype(self.dtype)
+            patch = np.concatenate([patch, offset], axis=1)
         np.matmul(patch, self.patch_t, out=out)
         if self.patch_b is not None:
             out += self.patch_b

@@ -42,8 +42,9 @@ typedef struct {
     int32_t patch_size;         /* P of the local view (0: none) */
     int32_t patch_hidden;       /* Hq */
     int32_t patch_stride;       /* Hq rounded up to CHUNK */
-    const float *patch_t;       /* [P * P, patch_stride], packed as fused_t */
+    const float *patch_t;       /* [P * P (+ 2), patch_stride], packed as fused_t */
     const float *patch_b;       /* [patch_stride] (zeros where the branch has no bias) */
+    int32_t patch_offset;       /* the branch also reads the node's offset in its cell */
 } Net;
 
 /* A call's queries: per query its map's constant gate input and image, start and goal. */
@@ -255,11 +256,18 @@ static inline int64_t cell_of(float v, float half_n)
 }
 
 /* The local view of slot r: the P x P cells around its previous node, row-major, outside
- * the image 1 (blocked), into out [P * P]. */
-static void gather_patch(const Block *b, int r, int p, int n, float *restrict out)
+ * the image 1 (blocked), into out [P * P], then with `offset` the node's (x, y) from its
+ * cell's centre in cells (networks.cell_offsets) into out[P * P], out[P * P + 1]. */
+static void gather_patch(const Block *b, int r, int p, int n, int offset, float *restrict out)
 {
     const float half_n = 0.5f * (float)n;
     const int64_t cx = cell_of(b->prev[2 * r], half_n), cy = cell_of(b->prev[2 * r + 1], half_n);
+    if (offset) {
+        for (int d = 0; d < 2; ++d) {
+            const float scaled = (b->prev[2 * r + d] + 1.0f) * half_n;
+            out[p * p + d] = scaled - floorf(scaled) - 0.5f;
+        }
+    }
     const float *img = b->image[r];
     const int half = p / 2;
     for (int i = 0; i < p; ++i) {
@@ -292,7 +300,8 @@ int lp_recall(const Net *net, int64_t batch, const Queries *in, const uint8_t *a
     const int h = net->hidden, hp = net->path_hidden, layers = net->layers;
     const int gs = net->gate_stride, k_hyp = net->hypotheses;
     const int hs = (net->head_width + CHUNK - 1) / CHUNK * CHUNK;   /* head stride */
-    const int p = net->patch_size, pp = p * p, n = in->image_size;
+    const int p = net->patch_size, n = in->image_size;
+    const int pp = p ? p * p + (net->patch_offset ? 2 : 0) : 0;   /* the branch's inputs */
     const int hq = p ? net->patch_hidden : 0, ps = p ? net->patch_stride : 0;
     if (layers < 1 || layers > MAX_LAYERS || gs < 4 * h || gs % CHUNK != 0 ||
         (p && (!in->images || !in->image_index || n < 1 || ps < hq || ps % CHUNK != 0)))
@@ -343,7 +352,7 @@ int lp_recall(const Net *net, int64_t batch, const Queries *in, const uint8_t *a
         }
         if (p) {   /* the local view's branch, after the path branch in layer 0's input */
             for (int r = 0; r < nr; ++r)
-                gather_patch(&blk, r, p, n, patch + (size_t)r * pp);
+                gather_patch(&blk, r, p, n, net->patch_offset, patch + (size_t)r * pp);
             block_matvec(net->patch_t, pp, ps, patch, pp, net->patch_b, 0, patch_out, ps, nr,
                          xt);
             for (int r = 0; r < nr; ++r) {
