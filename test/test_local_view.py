@@ -12,8 +12,8 @@ import torch
 from lstm_fixtures import (TINY_RESIDUAL, fake_samples, overfit_one_batch, random_model,
                            tiny_cae_checkpoint, tiny_config)
 from lstm_planner_core.checkpoint import load_model
-from lstm_planner_core.networks import (ConfigError, PathLSTM, PathLSTMConfig, cell_offsets,
-                                        grow_state_dict, local_patches)
+from lstm_planner_core.networks import (ConfigError, PathLSTM, PathLSTMConfig, carry_weights,
+                                        cell_centres, cell_offsets, local_patches)
 from lstm_planner_core.recall import RecallConfig, RecallError, Recaller
 from lstm_planner_core.training import train_lstm
 
@@ -21,6 +21,7 @@ torch.set_num_threads(1)
 
 VIEW = dataclasses.replace(TINY_RESIDUAL, patch_size=5, patch_hidden=12)
 VIEW_OFFSET = dataclasses.replace(VIEW, patch_offset=True)
+VIEW_CELL = dataclasses.replace(VIEW, output_mode="cell")
 
 
 def test_patch_cells_on_a_hand_made_image():
@@ -53,6 +54,34 @@ def test_cell_offsets_on_hand_made_points():
     expected = [[-0.25, -0.25], [-0.5, -0.5], [0.45, -0.45]]
     torch.testing.assert_close(cell_offsets(points, n), torch.tensor(expected), atol=1e-5,
                                rtol=0)
+    centres = [[0.1, -0.1], [-0.9, -0.9], [0.1, 0.3]]
+    torch.testing.assert_close(cell_centres(points, n), torch.tensor(centres), atol=1e-6,
+                               rtol=0)
+
+
+def _steady_model(config: PathLSTMConfig, step: tuple[float, float]):
+    """A model whose every output is ``step`` (the head's weights zero, its bias ``step``)."""
+    model = random_model(config, seed=0)
+    with torch.no_grad():
+        model.lstm.head.weight.zero_()
+        model.lstm.head.bias.copy_(torch.tensor(step))
+    return model
+
+
+def test_cell_steps_stay_on_a_one_cell_passage_where_residual_steps_drift_off():
+    # A vertical passage one cell wide (column 50: x in [0, 0.02)), and a step down it whose
+    # x is off by a fifth of a cell (the noise of a network's output).
+    image = np.ones((100, 100), np.float32)
+    image[:, 50] = 0.0
+    start, goal = np.array([[0.002, 0.9]]), np.array([[0.01, -0.9]])   # never reached
+    x = {}
+    for mode in ("residual", "cell"):
+        model = _steady_model(dataclasses.replace(VIEW, output_mode=mode), (0.004, -0.06))
+        recaller = Recaller(model, RecallConfig(goal_threshold=1e-9, max_steps=20))
+        path = recaller.recall(recaller.context(image), start[0], goal[0]).path
+        x[mode] = path[1:-1, 0]                                # the recalled nodes (not the goal)
+    np.testing.assert_allclose(x["cell"], 0.014, atol=1e-6)   # the centre line + 0.004
+    assert x["residual"].max() > 0.02                          # out of the passage
 
 
 def test_config_rejects_an_even_or_negative_patch():
@@ -61,16 +90,18 @@ def test_config_rejects_an_even_or_negative_patch():
             PathLSTMConfig(patch_size=size)
     with pytest.raises(ConfigError, match="patch_offset"):
         PathLSTMConfig(patch_offset=True)                 # no local view to add it to
+    with pytest.raises(ConfigError, match="cell"):
+        PathLSTMConfig(output_mode="cell")                # no cells to step from
     lstm = PathLSTM(VIEW)
     assert lstm.patch_branch.in_features == 25
     assert lstm.cells[0].input_size == VIEW.code_hidden + VIEW.path_hidden + VIEW.patch_hidden
     assert PathLSTM(VIEW_OFFSET).patch_branch.in_features == 27
 
 
-def test_a_grown_network_recalls_what_it_grew_from():
+def test_weights_carry_over_to_a_network_with_the_offset_input_or_cell_steps():
     model = random_model(VIEW, seed=3)
     grown = PathLSTM(VIEW_OFFSET)
-    grown.load_state_dict(grow_state_dict(model.lstm.state_dict(), VIEW, VIEW_OFFSET))
+    grown.load_state_dict(carry_weights(model.lstm.state_dict(), VIEW, VIEW_OFFSET))
     assert torch.equal(grown.patch_branch.weight[:, 25:], torch.zeros(12, 2))
     grown_model = dataclasses.replace(model, lstm=grown.eval())
     images, starts, goals, _ = _maps_and_queries(2, 12)
@@ -87,13 +118,26 @@ def test_a_grown_network_recalls_what_it_grew_from():
     recaller = Recaller(grown_model, config)
     moved = recaller.recall_batch(starts, goals, contexts=recaller.context(images[0])).paths
     assert not np.allclose(moved, paths[0])
-    # Only adding the offset input is a growth; anything else is refused.
+    # Steps from the cell's centre carry the weights as they are: the first node moves by
+    # the start's offset from its cell's centre, at most half a cell.
+    cell = PathLSTM(VIEW_CELL)
+    cell.load_state_dict(carry_weights(model.lstm.state_dict(), VIEW, VIEW_CELL))
+    recaller = Recaller(dataclasses.replace(model, lstm=cell.eval()), config)
+    first = recaller.recall_batch(starts, goals, contexts=recaller.context(images[0])).paths
+    shift = first[:, 1] - paths[0][:, 1]
+    np.testing.assert_allclose(shift, cell_centres(torch.tensor(starts, dtype=torch.float32),
+                                                   100).numpy() - starts, atol=1e-5)
+    assert np.abs(shift).max() <= 0.01 + 1e-6
+    # Anything else is refused.
     for other in (dataclasses.replace(VIEW_OFFSET, patch_hidden=13),
-                  dataclasses.replace(VIEW, patch_size=3)):
-        with pytest.raises(ConfigError, match="patch_offset"):
-            grow_state_dict(model.lstm.state_dict(), VIEW, other)
-    with pytest.raises(ConfigError, match="patch_offset"):
-        grow_state_dict(grown.state_dict(), VIEW_OFFSET, VIEW)       # no shrinking either
+                  dataclasses.replace(VIEW, patch_size=3),
+                  dataclasses.replace(VIEW, output_mode="absolute")):
+        with pytest.raises(ConfigError, match="only adding patch_offset"):
+            carry_weights(model.lstm.state_dict(), VIEW, other)
+    with pytest.raises(ConfigError, match="only adding patch_offset"):
+        carry_weights(grown.state_dict(), VIEW_OFFSET, VIEW)       # no shrinking either
+    with pytest.raises(ConfigError, match="only adding patch_offset"):
+        carry_weights(cell.state_dict(), VIEW_CELL, VIEW)          # nor back to residual
 
 
 def _maps_and_queries(seed: int, n: int):
@@ -102,7 +146,8 @@ def _maps_and_queries(seed: int, n: int):
     return images, rng.uniform(-1, 1, (n, 2)), rng.uniform(-1, 1, (n, 2)), rng.integers(0, 3, n)
 
 
-@pytest.mark.parametrize("view", [VIEW, VIEW_OFFSET], ids=["cells", "cells+offset"])
+@pytest.mark.parametrize("view", [VIEW, VIEW_OFFSET, VIEW_CELL],
+                         ids=["cells", "cells+offset", "steps from cells"])
 @pytest.mark.parametrize("dtype,tol", [("float64", 1e-5), ("float32", 2e-5)])
 def test_engine_matches_the_torch_network_over_several_maps(dtype, tol, view):
     model = random_model(dataclasses.replace(view, hypotheses=2), seed=4)

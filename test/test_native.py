@@ -35,6 +35,9 @@ CONFIGS = [
     dataclasses.replace(TINY_LSTM, num_layers=1, patch_size=3, patch_hidden=16, hypotheses=2),
     # with the cell offset inputs (27 inputs: not a multiple of anything)
     dataclasses.replace(TINY_RESIDUAL, patch_size=5, patch_hidden=20, patch_offset=True),
+    # steps from the previous node's cell centre
+    dataclasses.replace(TINY_RESIDUAL, patch_size=3, patch_hidden=16, output_mode="cell",
+                        hypotheses=2),
 ]
 
 

@@ -212,7 +212,8 @@ def test_cli_train_lstm_on_several_datasets(tmp_path, capsys):
     save_checkpoint(cae_checkpoint_dict(CAE().eval()), tmp_path / "cae.pt")
     recipe = tmp_path / "tiny.yaml"
     recipe.write_text("lstm:\n  model: {code_hidden: 8, path_hidden: 8, hidden_size: 8,\n"
-                      "    patch_size: 3, patch_hidden: 4}\n  epochs: 1\n  batch_size: 4\n"
+                      "    patch_size: 3, patch_hidden: 4, output_mode: residual}\n"
+                      "  epochs: 1\n  batch_size: 4\n"
                       "  val_fraction: 0.2\n  num_threads: 1\n")
     assert cli.main(["train", "lstm", "--config", str(recipe), "--data", *dirs, "--cae",
                      str(tmp_path / "cae.pt"), "--out", str(tmp_path / "run"),
@@ -245,8 +246,13 @@ def test_cli_train_lstm_on_several_datasets(tmp_path, capsys):
     assert grown.shape == (4, 11)                          # 3 x 3 cells and the offset
     assert float(grown[:, 9:].abs().max()) < 1e-6
     torch.testing.assert_close(grown[:, :9], model.lstm.patch_branch.weight, atol=1e-6, rtol=0)
+    # Steps from the cell's centre take the weights as they are.
+    assert fine_tune(tune.replace("output_mode: residual", "output_mode: cell"), "cell") == 0
+    assert load_model(tmp_path / "cell").lstm.config.output_mode == "cell"
     # Any other change of the network is refused.
     assert fine_tune(recipe.read_text().replace("patch_size: 3", "patch_size: 5"), "bad") != 0
+    assert fine_tune(tune.replace("output_mode: residual", "output_mode: absolute"),
+                     "bad_mode") != 0
 
 
 def test_hypotheses_head_learns_both_routes_where_a_single_output_averages_them():

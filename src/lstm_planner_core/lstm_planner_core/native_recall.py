@@ -29,6 +29,7 @@ _MAX_LAYERS = 8   # MAX_LAYERS in the C file
 _CHUNK = 16       # CHUNK in the C file: gate widths are padded to a multiple of it
 _ROWS = 16        # ROWS in the C file: queries per block
 _ACTS = {"tanh": 0, "relu": 1, "sigmoid": 2, "linear": 3}
+_OUTPUT_MODES = {"absolute": 0, "residual": 1, "cell": 2}   # OUT_* in the C file
 
 
 class Net(ctypes.Structure):
@@ -36,7 +37,7 @@ class Net(ctypes.Structure):
 
     _fields_ = [("hidden", ctypes.c_int32), ("path_hidden", ctypes.c_int32),
                 ("layers", ctypes.c_int32), ("hypotheses", ctypes.c_int32),
-                ("residual", ctypes.c_int32), ("act", ctypes.c_int32),
+                ("output_mode", ctypes.c_int32), ("act", ctypes.c_int32),
                 ("gate_stride", ctypes.c_int32), ("head_width", ctypes.c_int32),
                 ("path_prev_t", F32P), ("path_goal_t", F32P), ("path_b", F32P),
                 ("fused_t", F32P * _MAX_LAYERS), ("bias", F32P * _MAX_LAYERS),
@@ -120,7 +121,7 @@ class NativeEngine:
         patch_stride = (layer("patch", engine.patch_t, engine.patch_b) if engine.patch_size
                         else 0)
         net = Net(hidden=h, path_hidden=engine.path_hidden, layers=len(self._fused),
-                  hypotheses=engine.hypotheses, residual=int(engine.residual), act=act,
+                  hypotheses=engine.hypotheses, output_mode=_OUTPUT_MODES[engine.output_mode], act=act,
                   gate_stride=self._stride, head_width=head_width,
                   patch_size=engine.patch_size, patch_hidden=engine.patch_hidden,
                   patch_stride=patch_stride, patch_offset=int(engine.patch_offset))

@@ -43,7 +43,7 @@ CODE_SIZE = 108
 POINT_DIM = 2
 
 _ACTIVATIONS = ("relu", "tanh", "sigmoid", "linear")
-_OUTPUT_MODES = ("absolute", "residual")
+_OUTPUT_MODES = ("absolute", "residual", "cell")
 
 
 class ConfigError(ValueError):
@@ -159,8 +159,11 @@ class PathLSTMConfig:
         bias: whether layers have biases (paper: no).
         init_range: weights start uniform in ``[-init_range, init_range]`` (0.1); 0 keeps
             torch's default initialisation.
-        output_mode: ``absolute`` (paper: the output is the next node) or ``residual`` (the
-            output is added to the previous node).
+        output_mode: ``absolute`` (paper: the output is the next node), ``residual`` (the
+            output is added to the previous node) or ``cell`` (added to the centre of the
+            previous node's cell, :func:`cell_centres`; needs the local view): a node's error
+            then does not carry into the next one within a cell, so noisy steps along a
+            one-cell passage stay on its centre line instead of drifting off it.
         hypotheses: next-node hypotheses K the head proposes per step (1: the paper's single
             output). With K > 1 the head also scores them, recall follows the best-scored one,
             and training is winner-takes-all: where the expert's route could pass an obstacle
@@ -198,6 +201,9 @@ class PathLSTMConfig:
             raise ConfigError(f"patch_size must be 0 or odd, got {self.patch_size}")
         if self.patch_offset and not self.patch_size:
             raise ConfigError("patch_offset needs a local view (patch_size > 0)")
+        if self.output_mode == "cell" and not self.patch_size:
+            raise ConfigError("output_mode cell needs a local view (patch_size > 0): its cells "
+                              "are the view's")
         _check_choice("branch_activation", self.branch_activation, _ACTIVATIONS)
         _check_choice("output_mode", self.output_mode, _OUTPUT_MODES)
         if self.init_range < 0:
@@ -372,6 +378,8 @@ class PathLSTM(nn.Module):
         scores = out[:, k * POINT_DIM:] if k > 1 else None
         if self.config.output_mode == "residual":
             points = prev[:, None] + points
+        elif self.config.output_mode == "cell":
+            points = cell_centres(prev, images.shape[-1])[:, None].to(points.dtype) + points
         return points, scores, LSTMState(h=h_new, c=c_new)
 
     def rollout(self, codes: torch.Tensor, starts: torch.Tensor, goals: torch.Tensor,
@@ -481,7 +489,7 @@ def local_patches(images: torch.Tensor, points: torch.Tensor, size: int,
         image_index = torch.arange(b, device=points.device) if images.shape[0] == b > 1 \
             else torch.zeros(b, dtype=torch.long, device=points.device)
     half = size // 2
-    cell = torch.floor((points.detach() + 1.0) * (n / 2.0)).long()             # [B, 2]: x, y
+    cell = torch.floor(_in_cells(points, n)).long()                           # [B, 2]: x, y
     offsets = torch.arange(-half, half + 1, device=points.device)
     rows = (cell[:, 1, None, None] + offsets[None, :, None]).expand(b, size, size)
     cols = (cell[:, 0, None, None] + offsets[None, None, :]).expand(b, size, size)
@@ -497,8 +505,20 @@ def cell_offsets(points: torch.Tensor, n: int) -> torch.Tensor:
     cell's centre, in cells, in ``[-0.5, 0.5)`` (the cell of :func:`local_patches`, computed
     with the same float operations in the points' dtype; the recall engines do the same). No
     gradient flows to the points (as the cells')."""
-    scaled = (points.detach() + 1.0) * (n / 2.0)
+    scaled = _in_cells(points, n)
     return scaled - torch.floor(scaled) - 0.5
+
+
+def cell_centres(points: torch.Tensor, n: int) -> torch.Tensor:
+    """The centre ``[B, 2]`` (network frame) of each point's cell of :func:`local_patches`
+    (``(floor((p + 1) * n / 2) + 0.5) * (2 / n) - 1``, the float operations the recall engines
+    do). No gradient flows to the points."""
+    return (torch.floor(_in_cells(points, n)) + 0.5) * (2.0 / n) - 1.0
+
+
+def _in_cells(points: torch.Tensor, n: int) -> torch.Tensor:
+    """Points ``[B, 2]`` in cells of an ``n x n`` image from its corner (detached)."""
+    return (points.detach() + 1.0) * (n / 2.0)
 
 
 def patch_inputs(config: PathLSTMConfig) -> int:
@@ -509,25 +529,32 @@ def patch_inputs(config: PathLSTMConfig) -> int:
     return config.patch_size ** 2 + (2 if config.patch_offset else 0)
 
 
-def grow_state_dict(state_dict: dict[str, torch.Tensor], old: PathLSTMConfig,
-                    new: PathLSTMConfig) -> dict[str, torch.Tensor]:
-    """Weights of an ``old`` network for a ``new`` one that only adds the cell offset input
-    (``patch_offset`` off -> on): the new inputs' weights are zero, so the grown network
-    recalls exactly what the old one did, and fine-tuning starts from there.
+def carry_weights(state_dict: dict[str, torch.Tensor], old: PathLSTMConfig,
+                  new: PathLSTMConfig) -> dict[str, torch.Tensor]:
+    """Weights of an ``old`` network for a ``new`` one, to fine-tune from, where ``new`` only
+    adds the cell offset input (``patch_offset`` off -> on: the new inputs' weights are zero,
+    so it recalls what the old one did) and / or steps from the cell's centre
+    (``output_mode`` residual -> cell: the same weights; each node moves by at most half a cell
+    from where the old network put it).
 
     Raises:
         ConfigError: the networks differ otherwise.
     """
-    if old == new:
-        return dict(state_dict)
-    if replace(old, patch_offset=True) != new or old.patch_offset:
+    same_otherwise = replace(new, patch_offset=old.patch_offset,
+                             output_mode=old.output_mode) == old
+    offset_ok = new.patch_offset == old.patch_offset or new.patch_offset
+    mode_ok = new.output_mode == old.output_mode or (old.output_mode, new.output_mode) == (
+        "residual", "cell")
+    if not (same_otherwise and offset_ok and mode_ok):
         raise ConfigError(f"cannot start a {new.to_dict()} network from a {old.to_dict()} one: "
-                          f"only adding patch_offset is supported")
-    grown = dict(state_dict)
-    weight = state_dict["patch_branch.weight"]                              # [Hq, P * P]
-    grown["patch_branch.weight"] = torch.cat([weight, weight.new_zeros(weight.shape[0], 2)],
-                                             dim=1)
-    return grown
+                          f"only adding patch_offset and output_mode residual -> cell are "
+                          f"supported")
+    carried = dict(state_dict)
+    if new.patch_offset and not old.patch_offset:
+        weight = state_dict["patch_branch.weight"]                          # [Hq, P * P]
+        carried["patch_branch.weight"] = torch.cat(
+            [weight, weight.new_zeros(weight.shape[0], 2)], dim=1)
+    return carried
 
 
 def nearest_hypothesis(points: torch.Tensor, target: torch.Tensor) -> torch.Tensor:

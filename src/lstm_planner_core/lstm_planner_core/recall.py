@@ -190,7 +190,7 @@ class _Engine:
     def __init__(self, lstm: PathLSTM, dtype: type) -> None:
         cfg = lstm.config
         self.dtype = dtype
-        self.residual = cfg.output_mode == "residual"
+        self.output_mode = cfg.output_mode
         self.act_name = cfg.branch_activation
         self.act = _act(cfg.branch_activation)
         self.hidden = cfg.hidden_size
@@ -346,7 +346,11 @@ class _Engine:
         prev = np.array(prev, dtype=dt)
         out = np.empty((b, 2), dtype=dt)
         diff = np.empty((b, 2), dtype=dt)
-        act, head_t, head_b, residual = self.act, self.head_t, self.head_b, self.residual
+        act, head_t, head_b = self.act, self.head_t, self.head_b
+        residual, from_cell = self.output_mode == "residual", self.output_mode == "cell"
+        if from_cell:   # networks.cell_centres, the same float operations
+            half_n = dt(images.shape[-1] / 2.0)
+            cell_size, half, one = dt(2.0 / images.shape[-1]), dt(0.5), dt(1.0)
         k_hyp = self.hypotheses
         head_out = np.empty((b, head_t.shape[1]), dtype=dt)
         rows = np.arange(b)
@@ -384,6 +388,8 @@ class _Engine:
                 out[...] = head_out[:, :2 * k_hyp].reshape(b, k_hyp, 2)[rows, best]
             if residual:
                 out += prev
+            elif from_cell:
+                out += (np.floor((prev + one) * half_n) + half) * cell_size - one
             nodes[:, k] = out
             np.subtract(out, goals, out=diff)
             diff *= diff

@@ -68,7 +68,7 @@ from lstm_planner_core.environments import (EnvironmentConfig, environment_confi
                                             generate_environment)
 from lstm_planner_core.frames import NetworkFrame
 from lstm_planner_core.networks import (CAE, CAEConfig, ConfigError, PathLSTM, PathLSTMConfig,
-                                        config_from_dict, grow_state_dict, set_torch_threads)
+                                        carry_weights, config_from_dict, set_torch_threads)
 from lstm_planner_core.occupancy_map import BlockingConfig, OccupancyMap
 from lstm_planner_core.plotting import pyplot, save_figure
 from lstm_planner_core.recall import RecallConfig, Recaller
@@ -936,16 +936,15 @@ def train_lstm(samples: Sequence[MapSamplesLike], cae_checkpoint: dict[str, Any]
         command: the command line recorded in the checkpoints.
         log_epochs: print one line of figures per epoch (the run's log).
         init: fine-tune: start from the weights of this LSTM checkpoint (a ``model.pt`` of the
-            same architecture, or one without the cell offset input where the recipe adds
-            ``patch_offset``: :func:`~lstm_planner_core.networks.grow_state_dict`) with a fresh
-            optimiser and schedule; ignored on resume (the resumed run started from it
-            already).
+            same architecture, or one the recipe changes as
+            :func:`~lstm_planner_core.networks.carry_weights` allows) with a fresh optimiser
+            and schedule; ignored on resume (the resumed run started from it already).
 
     Raises:
         CheckpointError: an unusable CAE / resume / init checkpoint, or resuming on other
             data.
-        ConfigError: ``init`` has another architecture than ``config.model`` (other than
-            the added cell offset input).
+        ConfigError: ``init`` has another architecture than ``config.model`` (beyond what
+            :func:`~lstm_planner_core.networks.carry_weights` allows).
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -966,7 +965,7 @@ def train_lstm(samples: Sequence[MapSamplesLike], cae_checkpoint: dict[str, Any]
     lstm = PathLSTM(config.model)
     if init is not None and state is None:
         start = read_checkpoint(init, "cpu", kind=KIND_LSTM)
-        lstm.load_state_dict(grow_state_dict(
+        lstm.load_state_dict(carry_weights(
             start["state_dict"], config_from_dict(PathLSTMConfig, start["config"]),
             config.model))
     lstm = lstm.to(device)

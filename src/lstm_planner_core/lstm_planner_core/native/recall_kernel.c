@@ -21,13 +21,16 @@
 #define CHUNK 16     /* gate outputs per accumulator chunk; gate widths are padded to it */
 
 enum { ACT_TANH = 0, ACT_RELU = 1, ACT_SIGMOID = 2, ACT_LINEAR = 3 };
+/* Where a step starts (networks.PathLSTMConfig.output_mode): the origin, the previous node,
+ * the centre of the previous node's cell (networks.cell_centres). */
+enum { OUT_ABSOLUTE = 0, OUT_RESIDUAL = 1, OUT_CELL = 2 };
 
 typedef struct {
     int32_t hidden;          /* H */
     int32_t path_hidden;     /* Hp */
     int32_t layers;
     int32_t hypotheses;      /* K */
-    int32_t residual;        /* next node = previous node + output */
+    int32_t output_mode;     /* OUT_*: what the output is added to */
     int32_t act;             /* ACT_* of the path branch */
     int32_t gate_stride;     /* padded 4H: row length of fused_t, bias, gate_const */
     int32_t head_width;      /* 2 (K = 1) or 3K */
@@ -255,6 +258,12 @@ static inline int64_t cell_of(float v, float half_n)
     return c > -1e6f && c < 1e6f ? (int64_t)c : -1000000;
 }
 
+/* The centre of a coordinate's cell (networks.cell_centres, the same float32 operations). */
+static inline float cell_centre(float v, int n)
+{
+    return (floorf((v + 1.0f) * (0.5f * (float)n)) + 0.5f) * (2.0f / (float)n) - 1.0f;
+}
+
 /* The local view of slot r: the P x P cells around its previous node, row-major, outside
  * the image 1 (blocked), into out [P * P], then with `offset` the node's (x, y) from its
  * cell's centre in cells (networks.cell_offsets) into out[P * P], out[P * P + 1]. */
@@ -401,9 +410,12 @@ int lp_recall(const Net *net, int64_t batch, const Queries *in, const uint8_t *a
                 if (o[2 * k_hyp + j] > o[2 * k_hyp + best])
                     best = j;
             float nx = o[2 * best], ny = o[2 * best + 1];
-            if (net->residual) {
+            if (net->output_mode == OUT_RESIDUAL) {
                 nx += prev[2 * r];
                 ny += prev[2 * r + 1];
+            } else if (net->output_mode == OUT_CELL) {
+                nx += cell_centre(prev[2 * r], n);
+                ny += cell_centre(prev[2 * r + 1], n);
             }
             prev[2 * r] = nx;
             prev[2 * r + 1] = ny;
