@@ -84,6 +84,20 @@ def test_cell_steps_stay_on_a_one_cell_passage_where_residual_steps_drift_off():
     assert x["residual"].max() > 0.02                          # out of the passage
 
 
+def test_cell_steps_pass_the_gradient_straight_through_the_centre():
+    # Zero weights and a constant step: every node is its cell's centre + step, and moving the
+    # start moves it one for one in the backward pass (as a residual step would), though the
+    # forward value stays on the centre.
+    model = _steady_model(VIEW_CELL, (0.03, -0.05))
+    image = torch.zeros(1, 100, 100)
+    starts = torch.tensor([[0.1234, -0.4321]], requires_grad=True)
+    nodes = model.lstm.rollout(torch.zeros(1, 108), starts, torch.zeros(1, 2), 3, images=image)
+    expected = cell_centres(starts, 100) + torch.tensor([0.03, -0.05])
+    torch.testing.assert_close(nodes[0, 0], expected[0], atol=1e-6, rtol=0)
+    nodes[0, 2].sum().backward()
+    torch.testing.assert_close(starts.grad, torch.ones(1, 2))
+
+
 def test_config_rejects_an_even_or_negative_patch():
     for size in (2, -1):
         with pytest.raises(ConfigError, match="patch_size"):

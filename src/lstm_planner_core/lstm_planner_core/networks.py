@@ -163,7 +163,8 @@ class PathLSTMConfig:
             output is added to the previous node) or ``cell`` (added to the centre of the
             previous node's cell, :func:`cell_centres`; needs the local view): a node's error
             then does not carry into the next one within a cell, so noisy steps along a
-            one-cell passage stay on its centre line instead of drifting off it.
+            one-cell passage stay on its centre line instead of drifting off it. Training
+            passes the gradient straight through the centre to the node.
         hypotheses: next-node hypotheses K the head proposes per step (1: the paper's single
             output). With K > 1 the head also scores them, recall follows the best-scored one,
             and training is winner-takes-all: where the expert's route could pass an obstacle
@@ -379,7 +380,12 @@ class PathLSTM(nn.Module):
         if self.config.output_mode == "residual":
             points = prev[:, None] + points
         elif self.config.output_mode == "cell":
-            points = cell_centres(prev, images.shape[-1])[:, None].to(points.dtype) + points
+            # Straight through: the step starts at the cell's centre, and the gradient flows to
+            # the previous node as in residual mode (the centre moves with the node, a cell at
+            # a time), so training through the closed loop still sees how a node moves the
+            # ones after it.
+            centre = cell_centres(prev, images.shape[-1]).to(points.dtype)
+            points = (prev + (centre - prev).detach())[:, None] + points
         return points, scores, LSTMState(h=h_new, c=c_new)
 
     def rollout(self, codes: torch.Tensor, starts: torch.Tensor, goals: torch.Tensor,
