@@ -14,7 +14,8 @@
 #   4 lstm      train the LSTM (the recipe's lstm section)             -> $WORK/lstm
 #   4b finetune each stage of FINETUNES in order, from the weights of the one before (train
 #               lstm --init; the general recipes: a stronger collision term at a low rate,
-#               the paper maps' pairs repeated)    -> $WORK/lstm_finetune, lstm_finetune2, ...
+#               the paper maps' pairs repeated, steps from the cell's centre)
+#                                                  -> $WORK/lstm_finetune, lstm_finetune2, ...
 #   5 evaluate  unseen maps, paper and varied generator, Cs -> Cg and anywhere (per-map min,
 #               median, mean); the paper's 10 maps; Fig. 8 on training map 0 (the paper's
 #               map 1 with paper_maps, as models/paper's card); each with one recall per
@@ -29,8 +30,8 @@
 #   PAPER_MAP_PAIRS [2000]
 #   WORKERS [0 = all cores]
 #   RECIPE [models/configs/general.yaml] THREADS [all cores] NICE [10]
-#   FINETUNES [models/configs/general_finetune.yaml, then general_finetune_paper.yaml:3;
-#            empty: no fine-tuning]: space-separated RECIPE[:N] stages; N: the paper maps'
+#   FINETUNES [models/configs/general_finetune.yaml, then general_finetune_paper.yaml:3, then
+#            general_finetune_cell.yaml:3; empty: no fine-tuning]: space-separated RECIPE[:N] stages; N: the paper maps'
 #            pairs count N times in that stage's data [1]
 #   CAE_IMAGES, CAE_EPOCHS, LSTM_EPOCHS [the recipe's]   (smoke tests: make them tiny)
 #   EVAL_MAPS [20] EVAL_PAIRS [500] TABLE3_PAIRS [10000] PERTURB_MAPS [20] PERTURB_PAIRS [500]
@@ -48,6 +49,7 @@ FILTER="${FILTER:-resample}" SAMPLING="${SAMPLING:-mixed}"
 PAPER_MAP_PAIRS="${PAPER_MAP_PAIRS:-2000}"
 WORKERS="${WORKERS:-0}" RECIPE="${RECIPE:-models/configs/general.yaml}"
 default_finetunes="models/configs/general_finetune.yaml models/configs/general_finetune_paper.yaml:3"
+default_finetunes+=" models/configs/general_finetune_cell.yaml:3"
 FINETUNES="${FINETUNES-$default_finetunes}"
 THREADS="${THREADS:-$(nproc)}" NICE="${NICE:-10}"
 CAE_IMAGES="${CAE_IMAGES:-}" CAE_EPOCHS="${CAE_EPOCHS:-}" LSTM_EPOCHS="${LSTM_EPOCHS:-}"
