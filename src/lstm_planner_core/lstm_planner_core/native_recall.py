@@ -121,8 +121,8 @@ class NativeEngine:
         patch_stride = (layer("patch", engine.patch_t, engine.patch_b) if engine.patch_size
                         else 0)
         net = Net(hidden=h, path_hidden=engine.path_hidden, layers=len(self._fused),
-                  hypotheses=engine.hypotheses, output_mode=_OUTPUT_MODES[engine.output_mode], act=act,
-                  gate_stride=self._stride, head_width=head_width,
+                  hypotheses=engine.hypotheses, output_mode=_OUTPUT_MODES[engine.output_mode],
+                  act=act, gate_stride=self._stride, head_width=head_width,
                   patch_size=engine.patch_size, patch_hidden=engine.patch_hidden,
                   patch_stride=patch_stride, patch_offset=int(engine.patch_offset))
         for name in ("path_prev_t", "path_goal_t", "path_b", "head_t", "head_b", "patch_t",
