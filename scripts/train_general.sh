@@ -31,8 +31,8 @@
 #   WORKERS [0 = all cores]
 #   RECIPE [models/configs/general.yaml] THREADS [all cores] NICE [10]
 #   FINETUNES [models/configs/general_finetune.yaml, then general_finetune_paper.yaml:3, then
-#            general_finetune_cell.yaml:3; empty: no fine-tuning]: space-separated RECIPE[:N] stages; N: the paper maps'
-#            pairs count N times in that stage's data [1]
+#            general_finetune_cell.yaml:3; empty: no fine-tuning]: space-separated RECIPE[:N]
+#            stages; N: the paper maps' pairs count N times in that stage's data [1]
 #   CAE_IMAGES, CAE_EPOCHS, LSTM_EPOCHS [the recipe's]   (smoke tests: make them tiny)
 #   EVAL_MAPS [20] EVAL_PAIRS [500] TABLE3_PAIRS [10000] PERTURB_MAPS [20] PERTURB_PAIRS [500]
 #   ATTEMPTS [8: every evaluation also with up to 8 symmetric recalls per query, as the
