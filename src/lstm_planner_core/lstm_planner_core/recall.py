@@ -248,8 +248,10 @@ class _Engine:
             self.patch_cols = np.tile(offsets, cfg.patch_size)
 
     def local_view(self, prev: np.ndarray, images: np.ndarray, image_index: np.ndarray,
-                   out: np.ndarray) -> None:
-        """The local view's branch output ``out [B, Hq]`` at nodes ``prev [B, 2]``.
+                   out: np.ndarray) -> np.ndarray:
+        """The local view's branch output ``out [B, Hq]`` at nodes ``prev [B, 2]``; returns
+        the nodes' cells ``floor((prev + 1) * N / 2)`` (engine dtype ``[B, 2]``: x, y), which
+        cell steps start from.
 
         ``images``: float32 ``[M, N, N]``; ``image_index``: int64 ``[B]``. The cells (and
         cell offsets) are those of :func:`~lstm_planner_core.networks.local_patches` (and
@@ -273,6 +275,7 @@ class _Engine:
         if self.patch_b is not None:
             out += self.patch_b
         self.act(out, out=out)
+        return floored
 
     def gate_const(self, codes: np.ndarray) -> np.ndarray:
         """``[M, 4H]`` constant first-layer gate input of codes ``[M, 108]``."""
@@ -349,7 +352,6 @@ class _Engine:
         act, head_t, head_b = self.act, self.head_t, self.head_b
         residual, from_cell = self.output_mode == "residual", self.output_mode == "cell"
         if from_cell:   # networks.cell_centres, the same float operations
-            half_n = dt(images.shape[-1] / 2.0)
             cell_size, half, one = dt(2.0 / images.shape[-1]), dt(0.5), dt(1.0)
         k_hyp = self.hypotheses
         head_out = np.empty((b, head_t.shape[1]), dtype=dt)
@@ -359,7 +361,7 @@ class _Engine:
             z += goal_part
             act(z, out=path_in)
             if hq:
-                self.local_view(prev, images, image_index, patch_in)
+                cells = self.local_view(prev, images, image_index, patch_in)
             for (buf, weight, gates, const, g_sig, g_cand, sig, s_in, s_forget, s_out, c, slot,
                  next_in) in per_layer:
                 np.matmul(buf, weight, out=gates)
@@ -389,7 +391,7 @@ class _Engine:
             if residual:
                 out += prev
             elif from_cell:
-                out += (np.floor((prev + one) * half_n) + half) * cell_size - one
+                out += (cells + half) * cell_size - one     # the cells of this step's view
             nodes[:, k] = out
             np.subtract(out, goals, out=diff)
             diff *= diff
