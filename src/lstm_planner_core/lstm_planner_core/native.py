@@ -1,8 +1,10 @@
 """The project's native kernels: the C files of ``native/``, compiled on first use, via ctypes.
 
-Two hot loops are in C: the LSTM's recall steps (``recall_kernel.c``, used by
-:mod:`native_recall`) and the conservative cell-walk segment check (``cell_walk.c``, used by
-:class:`lstm_planner_core.expert.CellWalkChecker`). Both are accelerators of Python code that
+Three hot loops are in C: the LSTM's recall steps (``recall_kernel.c``, used by
+:mod:`native_recall`), the conservative cell-walk segment check (``cell_walk.c``, used by
+:class:`lstm_planner_core.expert.CellWalkChecker`) and the planner's complete grid search with
+its string pulling (``grid_search.c``, used by :mod:`lstm_planner_core.grid_search`). All are
+accelerators of Python code that
 stays in the project as the reference and the fallback: where no C compiler is found, or the
 build fails, everything runs in Python and numpy (slower, same contract).
 
@@ -39,6 +41,7 @@ SOURCES = {
     "recall_kernel.c": ("-ffp-contract=fast",) + (("-mprefer-vector-width=512",) if _X86
                                                   else ()),
     "cell_walk.c": ("-ffp-contract=off",),
+    "grid_search.c": ("-ffp-contract=off",),
 }
 
 F32P = ctypes.POINTER(ctypes.c_float)
@@ -50,6 +53,18 @@ _API = {
                                  _P]),
     "lp_segments_blocked": (None, [_P, _I64, _P, _P, _P]),
     "lp_points_blocked": (None, [_P, _I64, _P, _P]),
+    "lp_search_new": (_P, [_P, _I64, _I64]),
+    "lp_search_free": (None, [_P]),
+    "lp_search_expanded": (_I64, [_P]),
+    "lp_search_path": (_P, [_P]),
+    "lp_search_points": (_P, [_P]),
+    "lp_search_cells": (_I64, [_P, _I64, _I64, _I64, _I64, ctypes.c_double, ctypes.c_int32]),
+    "lp_search_plan": (_I64, [_P, ctypes.c_double, ctypes.c_double, ctypes.c_double,
+                              ctypes.c_double, ctypes.c_double, ctypes.c_int32]),
+    "lp_search_pull": (_I64, [_P, _I64, _P, _P]),
+    "lp_search_segments_blocked": (None, [_P, _I64, _P, _P, _P]),
+    "lp_search_segment_blocked": (ctypes.c_int, [_P, ctypes.c_double, ctypes.c_double,
+                                                 ctypes.c_double, ctypes.c_double]),
 }
 
 

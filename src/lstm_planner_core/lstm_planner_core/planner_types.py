@@ -29,9 +29,9 @@ class PlanStatus(enum.IntEnum):
 class PathSource(str, enum.Enum):
     """Where a returned path came from."""
 
-    NETWORK = "network"
-    REPAIR = "repair"
-    FALLBACK = "fallback"
+    DIRECT = "direct"      # the straight segment from start to goal
+    NETWORK = "network"    # the learned network's path
+    SEARCH = "search"      # the complete grid search's path
 
 
 @dataclass(frozen=True)
