@@ -2,7 +2,7 @@
 
 The network stage is injected through the proposal seam (a straight line through a wall, a path
 into a closed room, garbage), and the real CAE + LSTM (a tiny untrained model) is exercised
-end to end; repair and fallback use real OMPL through the expert module.
+end to end; the guarantee is the complete grid search (its own tests: test_grid_search.py).
 """
 
 from __future__ import annotations
@@ -24,7 +24,11 @@ RES = 0.02
 ORIGIN = (-1.0, -1.0)
 START = np.array([-0.7, -0.5])
 GOAL = np.array([0.7, -0.5])
-FAST = PlannerConfig(repair_time_budget_s=0.2, fallback_time_budget_s=0.5)
+# The injected proposers are asked on every query (auto would skip a network on these small
+# maps, where the search is cheaper than any recall).
+FAST = PlannerConfig(network_mode="always", repair_time_budget_s=0.5)
+# Just over the wall's top corners: a network path this close to the shortest one is kept.
+OVER = np.array([[-0.11, 0.62], [0.11, 0.62]])
 
 
 def paper_grid() -> np.ndarray:
@@ -91,7 +95,7 @@ class Garbage:
 
 
 class ThirdTimeLucky:
-    """Attempts 0 and 1: the straight line; attempt 2 and later: over the wall's top (free)."""
+    """Attempts 0 and 1: the straight line; attempt 2 and later: just over the wall's top."""
 
     attempts = 4
 
@@ -101,9 +105,9 @@ class ThirdTimeLucky:
     def propose(self, context: MapContext, starts_m: np.ndarray, goals_m: np.ndarray,
                 attempt: int = 0) -> list[np.ndarray]:
         self.calls.append((attempt, starts_m.shape[0]))
-        via = np.array([0.0, 0.85]) if attempt >= 2 else None
-        return [np.stack([s, 0.5 * (s + g) if via is None else via, g])
-                for s, g in zip(starts_m, goals_m)]
+        if attempt >= 2:
+            return [np.concatenate([s[None], OVER, g[None]]) for s, g in zip(starts_m, goals_m)]
+        return [np.stack([s, 0.5 * (s + g), g]) for s, g in zip(starts_m, goals_m)]
 
 
 class Raises:
@@ -187,7 +191,9 @@ def test_no_exception_escapes() -> None:
 def test_config_is_validated() -> None:
     for kwargs in ({"goal_tolerance_m": 0.0}, {"goal_tolerance_m": float("nan")},
                    {"max_recall_steps": 0}, {"max_recall_steps": 2.5},
-                   {"repair_time_budget_s": 0.0}, {"fallback_time_budget_s": float("inf")},
+                   {"repair_time_budget_s": 0.0}, {"repair_time_budget_s": float("inf")},
+                   {"network_mode": "sometimes"}, {"network_length_slack": -0.1},
+                   {"map_cache_mb": 0},
                    {"device": "tpu"}, {"blocking": "tight"}, {"map_cache_size": 0},
                    {"recall_threads": 0}, {"recall_threads": True}):
         with pytest.raises(PlannerConfigError):
@@ -200,17 +206,50 @@ def test_config_is_validated() -> None:
 # ------------------------------------------------------------------ network and repair off
 
 
-def test_free_network_path_is_kept() -> None:
+def test_free_network_path_is_kept_and_pulled_tight() -> None:
     occ = wall_map()
-    start, goal = np.array([-0.7, 0.8]), np.array([0.7, 0.8])  # above the wall
-    result = LearnedPlanner(StraightLine(), FAST).plan(occ, start, goal)
-    assert_valid(result, occ, start, goal)
+    via = np.array([OVER[0], [0.0, 0.62], OVER[1]])     # the middle node is redundant
+    result = LearnedPlanner(ViaPoints(via), FAST).plan(occ, START, GOAL)
+    assert_valid(result, occ, START, GOAL)
     assert result.source == PathSource.NETWORK
-    assert result.path_m.shape == (3, 2)  # the network's own path, midpoint included
-    pruned = LearnedPlanner(StraightLine(), replace(FAST, shortcut_network=True)).plan(
-        occ, start, goal)
-    assert pruned.source == PathSource.NETWORK
-    assert pruned.path_m.shape == (2, 2)  # the midpoint was shortcut away
+    assert np.array_equal(result.path_m, np.array([START, OVER[0], OVER[1], GOAL]))
+    kept = LearnedPlanner(ViaPoints(via), replace(FAST, shortcut_network=False)).plan(
+        occ, START, GOAL)
+    assert kept.source == PathSource.NETWORK and kept.path_m.shape == (5, 2)
+
+
+def test_a_free_but_long_network_path_is_replaced_by_the_search() -> None:
+    occ = wall_map()
+    result = LearnedPlanner(ViaPoints(np.array([[0.0, 0.95]])), FAST).plan(occ, START, GOAL)
+    assert_valid(result, occ, START, GOAL)
+    assert result.source == PathSource.SEARCH
+    network = np.array([START, [0.0, 0.95], GOAL])
+    length = float(np.linalg.norm(np.diff(result.path_m, axis=0), axis=1).sum())
+    assert length < 0.95 * float(np.linalg.norm(np.diff(network, axis=0), axis=1).sum())
+
+
+def test_a_free_straight_line_is_the_answer_without_the_network() -> None:
+    occ = wall_map()
+    proposer = StraightLine()
+    start, goal = np.array([-0.7, 0.8]), np.array([0.7, 0.8])  # above the wall
+    result = LearnedPlanner(proposer, FAST).plan(occ, start, goal)
+    assert_valid(result, occ, start, goal)
+    assert result.source == PathSource.DIRECT and result.path_m.shape == (2, 2)
+    assert proposer.calls == []
+
+
+def test_auto_mode_skips_a_network_that_does_not_pay_and_says_why() -> None:
+    proposer = StraightLine()
+    planner = LearnedPlanner(proposer, replace(FAST, network_mode="auto"))
+    occ = wall_map()
+    policy = planner.network_policy(occ)
+    assert not policy.use_network and "skipped" in policy.reason
+    result = planner.plan(occ, START, GOAL)
+    assert_valid(result, occ, START, GOAL)
+    assert result.source == PathSource.SEARCH and proposer.calls == []
+    assert planner.network_policy(wall_map()) is policy           # decided once per map
+    off = LearnedPlanner(StraightLine(), replace(FAST, network_mode="off"))
+    assert not off.network_policy(occ).use_network
 
 
 def test_repair_off_returns_the_network_path() -> None:
@@ -239,19 +278,21 @@ def test_map_context_is_cached_by_content() -> None:
 # ------------------------------------------------------------- the guarantee: repair, fallback
 
 
-def test_wall_the_network_never_saw_is_repaired() -> None:
+def test_wall_the_network_never_saw_is_searched_round() -> None:
     occ = wall_map()
     result = LearnedPlanner(StraightLine(), FAST).plan(occ, START, GOAL)
     assert_valid(result, occ, START, GOAL)
-    assert result.source == PathSource.REPAIR
+    assert result.source == PathSource.SEARCH
     assert result.path_m[:, 1].max() >= 0.6  # it goes round the top of the wall
+    # Pulled tight: the corners of the wall's top, nothing else in between.
+    assert result.path_m.shape[0] == 4
 
 
-def test_unrepairable_stretch_falls_back_to_a_full_plan() -> None:
+def test_a_path_into_a_closed_room_is_replaced_by_the_search() -> None:
     occ = room_map()
     result = LearnedPlanner(ViaPoints(ROOM_VISIT), FAST).plan(occ, START, GOAL)
     assert_valid(result, occ, START, GOAL)
-    assert result.source == PathSource.FALLBACK
+    assert result.source == PathSource.SEARCH
 
 
 def test_unreachable_goal_is_no_valid_path_and_timeout_when_out_of_time() -> None:
@@ -259,7 +300,7 @@ def test_unreachable_goal_is_no_valid_path_and_timeout_when_out_of_time() -> Non
     result = LearnedPlanner(StraightLine(), FAST).plan(occ, START, ROOM_INSIDE)
     assert result.status == PlanStatus.NO_VALID_PATH and result.path_m.shape == (0, 2)
     assert "region" in result.message or "no path" in result.message
-    starved = PlannerConfig(repair_time_budget_s=1e-9, fallback_time_budget_s=1e-9)
+    starved = PlannerConfig(repair_time_budget_s=1e-9)
     result = LearnedPlanner(StraightLine(), starved).plan(wall_map(), START, GOAL)
     assert result.status == PlanStatus.TIMEOUT, result.message
 
@@ -274,7 +315,7 @@ def test_garbage_proposals_never_succeed_unchecked(repair: bool) -> None:
     for start, goal, result in zip(starts, goals, results):
         if repair:
             assert_valid(result, occ, start, goal)
-            assert result.source == PathSource.REPAIR
+            assert result.source in (PathSource.SEARCH, PathSource.DIRECT)
         else:
             assert result.status == PlanStatus.NO_VALID_PATH
 
@@ -289,13 +330,12 @@ def test_slam_like_map_with_unknown_cells_and_robot_radius() -> None:
         grid[r:r + 4, c:c + 4] = 100
     occ = OccupancyMap(grid, 0.05, (-7.3, 2.15))
     blocking = BlockingConfig(robot_radius_m=0.12)
-    config = PlannerConfig(blocking=blocking, repair_time_budget_s=1.0,
-                           fallback_time_budget_s=2.0)
+    config = PlannerConfig(blocking=blocking, repair_time_budget_s=1.0)
     start, goal = np.array([-5.0, 4.0]), np.array([10.0, 4.0])
     planner = LearnedPlanner(StraightLine(), config)
     result = planner.plan(occ, start, goal)
     assert_valid(result, occ, start, goal, blocking)
-    assert result.source in (PathSource.REPAIR, PathSource.FALLBACK)
+    assert result.source == PathSource.SEARCH
     assert not path_is_free_m(occ, np.stack([start, goal]), blocking)
     # Unknown cells are blocked by default: a start there is occupied.
     assert planner.plan(occ, np.array([-7.0, 4.0]), goal).status == PlanStatus.START_OCCUPIED
@@ -304,21 +344,21 @@ def test_slam_like_map_with_unknown_cells_and_robot_radius() -> None:
 # --------------------------------------------------------------- determinism and batching
 
 
-def test_deterministic_with_repair_and_fallback() -> None:
+def test_deterministic_with_the_search() -> None:
     occ_wall, occ_room = wall_map(), room_map()
     first = LearnedPlanner(StraightLine(), FAST)
     a1 = first.plan(occ_wall, START, GOAL)
     b1 = LearnedPlanner(ViaPoints(ROOM_VISIT), FAST).plan(occ_room, START, GOAL)
-    # Other queries in between must not change anything (OMPL's seeding is process-wide).
+    # Other queries in between must not change anything (the search reuses its workspace).
     first.plan(occ_wall, np.array([-0.5, -0.9]), np.array([0.8, -0.2]))
     a2 = first.plan(occ_wall, START, GOAL)
     a3 = LearnedPlanner(StraightLine(), FAST).plan(wall_map(), START, GOAL)  # fresh cache
     b2 = LearnedPlanner(ViaPoints(ROOM_VISIT), FAST).plan(room_map(), START, GOAL)
-    assert a1.source == PathSource.REPAIR and b1.source == PathSource.FALLBACK
+    assert a1.source == PathSource.SEARCH and b1.source == PathSource.SEARCH
     for x, y in ((a1, a2), (a1, a3), (b1, b2)):
         assert x.status == y.status and x.source == y.source
         assert np.array_equal(x.path_m, y.path_m)
-    # A different query gets its own seed.
+    # A different query gets its own path.
     other = first.plan(occ_wall, START + np.array([0.0, 0.01]), GOAL)
     assert other.ok and not np.array_equal(other.path_m, a1.path_m)
 
@@ -331,7 +371,8 @@ def test_batch_equals_single() -> None:
     proposer = StraightLine()
     planner = LearnedPlanner(proposer, FAST)
     batch = planner.plan_batch(occ, starts, goals)
-    assert proposer.calls == [3]  # one network pass for the three valid queries
+    # One network pass for the two valid queries whose straight line is blocked.
+    assert proposer.calls == [2]
     singles = [planner.plan(occ, s, g) for s, g in zip(starts, goals)]
     assert [r.status for r in batch] == [PlanStatus.SUCCESS, PlanStatus.SUCCESS,
                                          PlanStatus.INVALID_INPUT, PlanStatus.START_OCCUPIED,
@@ -341,17 +382,6 @@ def test_batch_equals_single() -> None:
         assert np.array_equal(b.path_m, s.path_m)
         assert b.planning_time_s > 0.0
     assert planner.plan_batch(occ, np.zeros((0, 2)), np.zeros((0, 2))) == []
-
-
-def test_colliding_stretches_are_bounded_by_the_nearest_valid_nodes() -> None:
-    from lstm_planner_core.planner import _colliding_stretches
-    bad = np.array([False, True, True, False, False, True, False])
-    node_ok = np.ones(8, dtype=bool)
-    assert _colliding_stretches(bad, node_ok) == [(1, 3), (5, 6)]
-    node_ok[4] = False  # an invalid node joins the neighbouring stretches
-    bad[3] = bad[4] = True
-    assert _colliding_stretches(bad, node_ok) == [(1, 6)]
-    assert _colliding_stretches(np.zeros(3, dtype=bool), np.ones(4, dtype=bool)) == []
 
 
 # ----------------------------------------------------------------- the real network stage
@@ -434,7 +464,7 @@ def test_two_tier_checks_give_the_exact_verdict() -> None:
         assert np.array_equal(ctx.segments_blocked(path_m), exact)
         assert np.array_equal(ctx.points_blocked(path_m),
                               points_blocked(occ.blocked(), occ.world_to_cell(path_m)))
-        short = ctx.shortcut(path_m) if not exact.any() else path_m
+        short = ctx.pull(path_m) if not exact.any() else path_m
         assert not polyline_blocked(occ.blocked(), occ.world_to_cell(short)).any() or exact.any()
 
 
@@ -481,23 +511,24 @@ def test_any_collision_per_path_in_one_reduction():
 
 def test_the_planner_asks_for_the_next_attempt_only_while_the_proposal_collides() -> None:
     occ = wall_map()
-    starts = np.array([START, [-0.7, 0.8], START])       # the second is free straight away
-    goals = np.array([GOAL, [0.7, 0.8], GOAL])
+    starts = np.array([START, [-0.7, 0.8], START, [-0.7, 0.75]])
+    goals = np.array([GOAL, [0.7, 0.8], GOAL, [0.7, 0.85]])   # the 2nd and 4th: free lines
     proposer = ThirdTimeLucky()
-    results = LearnedPlanner(proposer, FAST).plan_batch(occ, starts, goals)
-    assert proposer.calls == [(0, 3), (1, 2), (2, 2)]    # the free query is not asked again
+    results = LearnedPlanner(proposer, replace(FAST, network_mode="always")).plan_batch(
+        occ, starts, goals, allow_repair=False)
+    assert proposer.calls == [(0, 4), (1, 2), (2, 2)]    # the free queries are not asked again
     for start, goal, result in zip(starts, goals, results):
         assert_valid(result, occ, start, goal)
         assert result.source == PathSource.NETWORK
-    assert np.array_equal(results[0].path_m, np.array([START, [0.0, 0.85], GOAL]))
-    assert results[1].path_m.shape == (3, 2)              # its own straight line
-    # Fewer attempts than it takes: the first proposal is repaired.
+    assert np.array_equal(results[0].path_m, np.array([START, *OVER, GOAL]))
+    assert results[1].path_m.shape == (2, 2)              # its own straight line, pulled
+    # Fewer attempts than it takes: the search answers.
     proposer = ThirdTimeLucky()
     config = replace(FAST, network_attempts=2)
     result = LearnedPlanner(proposer, config).plan(occ, START, GOAL)
     assert proposer.calls == [(0, 1), (1, 1)]
     assert_valid(result, occ, START, GOAL)
-    assert result.source == PathSource.REPAIR
+    assert result.source == PathSource.SEARCH
     # A proposer that makes one proposal is never asked for a second.
     line = StraightLine()
     LearnedPlanner(line, FAST).plan(occ, START, GOAL)

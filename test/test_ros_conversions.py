@@ -125,7 +125,7 @@ def test_every_core_status_has_the_same_srv_code():
 
 
 def test_plan_result_to_response():
-    ok = PlanResult(PlanStatus.SUCCESS, np.array([[0.0, 0.0], [0.5, 0.5]]), PathSource.REPAIR,
+    ok = PlanResult(PlanStatus.SUCCESS, np.array([[0.0, 0.0], [0.5, 0.5]]), PathSource.SEARCH,
                     0.0125)
     resp = conv.plan_result_to_response(ok, "map", Time(sec=1))
     assert resp.error_code == R.NONE and resp.error_msg == "" and resp.source == "repair"

@@ -315,7 +315,7 @@ class _PythonSearch:
                     v = parent[v]
                 return cells[::-1], expanded, False
             expanded += 1
-            if expanded % 1024 == 0 and time.perf_counter() > deadline:
+            if expanded % 1024 == 1 and time.perf_counter() > deadline:
                 return None, expanded, True
             ux, uy = u % w, u // w
             for k in range(8):

@@ -234,7 +234,7 @@ static int64_t jps(Search *s, int32_t start, int32_t goal, double deadline)
         nu->stamp = closed;
         if (u == goal)
             return trace(s, goal);
-        if ((++s->expanded & 255) == 0 && now_s() > deadline)
+        if ((++s->expanded & 255) == 1 && now_s() > deadline)
             return -1;
         const int64_t ux = u % W, uy = u / W;
         /* The directions to search from u: all 8 at the start, else the pruned ones. */
@@ -331,7 +331,7 @@ static int64_t astar(Search *s, int32_t start, int32_t goal, double deadline)
         nu->stamp = closed;
         if (u == goal)
             return trace(s, goal);
-        if ((++s->expanded & 1023) == 0 && now_s() > deadline)
+        if ((++s->expanded & 1023) == 1 && now_s() > deadline)
             return -1;
         const int64_t ux = u % W, uy = u / W;
         for (int k = 0; k < 8; ++k) {
