@@ -34,7 +34,8 @@ def test_defaults_build_the_core_default_config():
 @pytest.mark.parametrize("name, value, needle", [
     ("goal_tolerance", 0.0, "goal_tolerance"),
     ("goal_tolerance", float("nan"), "goal_tolerance"),
-    ("max_recall_steps", 0, "max_recall_steps"),
+    ("max_recall_steps", -1, "max_recall_steps"),
+    ("network_mode", "sometimes", "network_mode"),
     ("network_attempts", 0, "network_attempts"),
     ("network_attempts", 9, "network_attempts"),
     ("robot_radius", -0.1, "robot_radius"),

@@ -335,7 +335,7 @@ def test_invalid_parameter_rejected_with_reason_valid_one_applied(driver, nodes)
     result = _set(driver, "goal_tolerance", _double(-1.0))
     assert not result.successful and result.reason
     result = _set(driver, "max_recall_steps",
-                  ParameterValue(type=ParameterType.PARAMETER_INTEGER, integer_value=0))
+                  ParameterValue(type=ParameterType.PARAMETER_INTEGER, integer_value=-1))
     assert not result.successful and result.reason
     result = _set(driver, "model_path",
                   ParameterValue(type=ParameterType.PARAMETER_STRING, string_value="/x"))

@@ -24,7 +24,17 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         help="maps in map_server format (default: models/paper/maps/*.yaml "
                              "of the model's directory tree, else the shipped paper maps)")
     parser.add_argument("--max-maps", type=int, default=10, help="use at most this many maps")
-    parser.add_argument("--queries", type=int, default=50, help="queries per map")
+    parser.add_argument("--queries", nargs="+", default=["50"], metavar="N|scenario|CSV",
+                        help="N: sample N queries per map (the paper's protocol, against OMPL's "
+                             "planners); 'scenario': each map's NAME.queries.csv beside it (as "
+                             "`maps import` writes them); or one queries CSV per map. The "
+                             "last two run the real-map benchmark: per map, valid share, length "
+                             "against the optimum, latency and throughput against OMPL "
+                             "RRT-Connect + shortcut and a C++ grid A* (pyastar2d)")
+    parser.add_argument("--max-queries", type=int, default=200, metavar="N",
+                        help="real-map benchmark: scenario queries per map at most")
+    parser.add_argument("--ompl-queries", type=int, default=50, metavar="N",
+                        help="real-map benchmark: how many of them OMPL also runs")
     parser.add_argument("--pairs", choices=("cs_cg", "free"), default="cs_cg",
                         help="queries from the paper's start/goal regions, or anywhere free")
     parser.add_argument("--repeats", type=int, default=20,
@@ -61,8 +71,10 @@ def run(args: argparse.Namespace) -> int:
 
     if args.max_maps < 1:
         raise UserError("--max-maps must be >= 1")
+    if len(args.queries) > 1 or not args.queries[0].isdigit():
+        return _run_real_maps(args)
     try:
-        config = BenchmarkConfig(queries_per_map=args.queries, pairs=args.pairs,
+        config = BenchmarkConfig(queries_per_map=int(args.queries[0]), pairs=args.pairs,
                                  repeats=args.repeats, rrt_star_time_s=args.rrt_star_time,
                                  seed=args.seed)
     except ValueError as exc:
@@ -88,4 +100,51 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(f"cannot write to {args.out_dir}: {exc.strerror or exc}") from exc
     print(table)
     print(f"wrote {args.out_dir}/benchmark.md, .png, .json, .log", file=sys.stderr)
+    return 0
+
+
+def _run_real_maps(args: argparse.Namespace) -> int:
+    """The real-map benchmark (``--queries scenario`` or CSV files)."""
+    from lstm_planner_core import benchmark_maps as bm
+    from lstm_planner_core.cli_plan import default_model_dir
+    from lstm_planner_core.map_io import load_map
+    from lstm_planner_core.movingai import MovingAIError, queries_path, read_queries
+    from lstm_planner_core.planner import (LearnedPlanner, ModelLoadError, PlannerConfig,
+                                           PlannerConfigError)
+
+    if not args.maps:
+        raise UserError("the real-map benchmark needs --maps (e.g. from `lstm-planner maps "
+                        "import`)")
+    paths = args.maps[:args.max_maps]
+    if args.queries == ["scenario"]:
+        csvs = [queries_path(p) for p in paths]
+    elif len(args.queries) == len(args.maps):
+        csvs = [Path(q) for q in args.queries][:args.max_maps]
+    else:
+        raise UserError(f"--queries: give 'scenario' or one CSV per map ({len(args.maps)}), "
+                        f"got {len(args.queries)}")
+    try:
+        config = bm.MapBenchmarkConfig(max_queries=args.max_queries,
+                                       ompl_queries=args.ompl_queries)
+        maps = [(p.stem, load_map(p), read_queries(q)) for p, q in zip(paths, csvs)]
+    except (ValueError, MovingAIError) as exc:
+        raise UserError(str(exc)) from exc
+    model_dir = args.model if args.model is not None else default_model_dir()
+    try:
+        planner = LearnedPlanner.from_model_dir(model_dir, PlannerConfig(
+            device=args.device, network_attempts=args.attempts))
+    except (ModelLoadError, PlannerConfigError) as exc:
+        raise UserError(str(exc)) from exc
+    rows, drawn = bm.run(planner, maps, config,
+                         progress=lambda msg: print(msg, file=sys.stderr, flush=True))
+    table = bm.markdown(rows, str(model_dir), config)
+    try:
+        args.out_dir.mkdir(parents=True, exist_ok=True)
+        (args.out_dir / "benchmark_maps.md").write_text(table, encoding="utf-8")
+        bm.save_png(maps, drawn, rows, args.out_dir / "benchmark_maps.png")
+        bm.write_json(rows, args.out_dir / "benchmark_maps.json")
+    except OSError as exc:
+        raise UserError(f"cannot write to {args.out_dir}: {exc.strerror or exc}") from exc
+    print(table)
+    print(f"wrote {args.out_dir}/benchmark_maps.md, .png, .json", file=sys.stderr)
     return 0

@@ -165,8 +165,29 @@ def _cmd_show(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_import(args: argparse.Namespace) -> int:
+    from lstm_planner_core.map_io import save_map
+    from lstm_planner_core.movingai import (queries_path, read_map, read_scenario,
+                                            write_queries)
+    if not (args.resolution > 0.0 and args.resolution < float("inf")):
+        raise ValueError(f"--resolution must be finite and > 0, got {args.resolution}")
+    out = Path(args.out)
+    for name in args.maps:
+        path = Path(name)
+        occ = read_map(path, resolution_m=args.resolution)
+        yaml_path = save_map(occ, out / f"{path.stem}.yaml")
+        line = f"wrote {yaml_path} ({occ.width_cells}x{occ.height_cells} cells)"
+        scen = sorted(path.parent.glob(f"{path.stem}*.scen")) if args.scen else []
+        if scen:
+            queries = read_scenario(scen[0], occ)
+            csv_path = write_queries(queries, queries_path(yaml_path))
+            line += f" and {csv_path} ({len(queries)} queries from {scen[0].name})"
+        print(line)
+    return 0
+
+
 def register(subparsers: argparse._SubParsersAction) -> None:
-    """Add ``maps generate`` and ``maps show`` to the top-level parser."""
+    """Add ``maps generate``, ``maps show`` and ``maps import`` to the top-level parser."""
     parser = subparsers.add_parser(
         "maps", help="generate random maps of the paper, draw map sheets",
         description="Random 2-D environments as in the paper: [-1, 1]^2 m as 100x100 cells "
@@ -200,3 +221,18 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     show.add_argument("--no-regions", action="store_true",
                       help="do not outline the start and goal regions")
     show.set_defaults(func=_cmd_show)
+    imp = sub.add_parser(
+        "import", help="MovingAI .map (+ .scen) files to map_server YAML + queries CSV",
+        description="Convert MovingAI grid maps to map_server YAML + PGM (row 0 of the .map is "
+                    "the image's top row, origin (0, 0)), and each map's scenario file "
+                    "(NAME*.scen beside it) to NAME.queries.csv (start_x, start_y, goal_x, "
+                    "goal_y, optimal_m: the cells' centres and the optimal length, metres).",
+        epilog="example: lstm-planner maps import ../shared/benchmarks/movingai/*.map "
+               "--out data/movingai")
+    imp.add_argument("maps", nargs="+", metavar="FILE.map", help="MovingAI map files")
+    imp.add_argument("--out", required=True, metavar="DIR", help="output directory")
+    imp.add_argument("--resolution", type=float, default=0.05, metavar="M",
+                     help="metres per cell (default 0.05)")
+    imp.add_argument("--no-scen", dest="scen", action="store_false",
+                     help="do not convert the scenario files")
+    imp.set_defaults(func=_cmd_import)

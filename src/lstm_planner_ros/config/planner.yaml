@@ -10,16 +10,17 @@ planner_node:
     # share/lstm_planner_ros/models/ (general when its metrics.json shows it beating paper on
     # unseen maps, as shipped; else paper). Read at start-up only.
     model_path: ""
-    # Torch device for recall: cpu, cuda, cuda:N or auto. Read at start-up only.
+    # Torch device of the network's map encoder: cpu, cuda, cuda:N or auto (recall runs on
+    # the CPU). Read at start-up only.
     device: "cpu"
     # Torch intra-op threads (0: torch's default, one per core); 1 keeps latency steady on a
     # shared CPU. Read at start-up only.
     torch_threads: 1
     # Recall stops within this distance of the goal, then joins it (m, > 0).
     goal_tolerance: 0.05
-    # Most nodes recalled per query (>= 1).
-    max_recall_steps: 60
-    # Recalls per query at most before repair (1..8): while the network's path collides, the
+    # Most nodes recalled per query (>= 1); 0 = the model's own (its checkpoint's).
+    max_recall_steps: 0
+    # Recalls per query at most before the search (1..8): while the network's path collides, the
     # query is recalled again on the mirrored / rotated map and the first free path is taken.
     network_attempts: 8
     # Obstacles are inflated by this radius (m, >= 0).
@@ -28,13 +29,16 @@ planner_node:
     occupied_threshold: 65
     # Unknown (-1) cells are obstacles.
     unknown_is_obstacle: true
-    # Repair colliding stretches with OMPL RRT-Connect, full OMPL plan as fallback.
+    # The guarantee: what the network does not answer with a free, near-optimal path, the
+    # complete grid search answers (NO_VALID_PATH then means no path exists).
     repair_enabled: true
-    # Wall-time budget for the repair of one query (s, > 0).
-    repair_time_budget: 0.5
-    # Also prune the network's own collision-free paths with checked shortcuts (shorter, but
-    # they graze obstacles instead of keeping the learned clearance).
-    shortcut_network_paths: false
+    # Wall-time budget of the complete search of one query (s, > 0); TIMEOUT past it.
+    repair_time_budget: 1.0
+    # Pull the network's free paths tight (false: keep the clearance it learned).
+    shortcut_network_paths: true
+    # When the network is asked before the search: auto (where a probe of the map, when it
+    # arrives, shows its paths near-optimal and cheaper than searching), always, or off.
+    network_mode: "auto"
     # Start used for goal_pose goals until a pose arrives on initialpose ([x, y] in the map
     # frame; the paper's start region centre). With use_default_start false, goals before any
     # initialpose are refused.

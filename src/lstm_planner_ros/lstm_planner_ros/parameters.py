@@ -69,7 +69,8 @@ PLANNER_PARAMETERS: tuple[ParameterSpec, ...] = (
                   "Model directory (holding model.pt) loaded once at start-up; empty means the "
                   "shipped model installed in share/lstm_planner_ros/models/.", read_only=True),
     ParameterSpec("device", ParameterType.PARAMETER_STRING,
-                  "Torch device for recall: cpu, cuda, cuda:N or auto.", read_only=True,
+                  "Torch device of the network's map encoder: cpu, cuda, cuda:N or auto (recall "
+                  "itself runs on the CPU).", read_only=True,
                   constraints="one of cpu, cuda, cuda:N, auto"),
     ParameterSpec("torch_threads", ParameterType.PARAMETER_INTEGER,
                   "Torch intra-op threads of this process (0: torch's default, one per core). "
@@ -79,10 +80,11 @@ PLANNER_PARAMETERS: tuple[ParameterSpec, ...] = (
                   "Recall stops once a node is within this distance of the goal, which is then "
                   "joined (metres).", float_range=(0.0, 100.0), constraints="> 0"),
     ParameterSpec("max_recall_steps", ParameterType.PARAMETER_INTEGER,
-                  "Most nodes the network may recall before the query counts as not reached.",
-                  int_range=(1, 100_000)),
+                  "Most nodes the network may recall before the query counts as not reached; 0 "
+                  "= the number the model was trained and evaluated with (its checkpoint's).",
+                  int_range=(0, 100_000)),
     ParameterSpec("network_attempts", ParameterType.PARAMETER_INTEGER,
-                  "Recalls per query at most before repair: while the network's path collides, "
+                  "Recalls per query at most before the search: while the network's path collides, "
                   "the query is recalled again on the mirrored or rotated map (1..8; 1 = one "
                   "recall).", int_range=(1, MAX_ATTEMPTS)),
     ParameterSpec("robot_radius", ParameterType.PARAMETER_DOUBLE,
@@ -94,15 +96,19 @@ PLANNER_PARAMETERS: tuple[ParameterSpec, ...] = (
     ParameterSpec("unknown_is_obstacle", ParameterType.PARAMETER_BOOL,
                   "Whether unknown (-1) map cells are obstacles."),
     ParameterSpec("repair_enabled", ParameterType.PARAMETER_BOOL,
-                  "Repair colliding stretches of the network's path with OMPL (and fall back to "
-                  "a full OMPL plan); off returns NO_VALID_PATH instead."),
+                  "The guarantee: a query the network does not answer with a free, near-optimal "
+                  "path is answered by the complete grid search (NO_VALID_PATH then means no "
+                  "path exists); off: the network alone (NO_VALID_PATH when its path collides)."),
     ParameterSpec("repair_time_budget", ParameterType.PARAMETER_DOUBLE,
-                  "Wall-time budget of repair plus fallback per query (seconds).",
+                  "Wall-time budget of the complete search per query (seconds); TIMEOUT past it.",
                   float_range=(0.0, 3600.0), constraints="> 0"),
     ParameterSpec("shortcut_network_paths", ParameterType.PARAMETER_BOOL,
-                  "Also prune the network's own collision-free paths with checked shortcuts "
-                  "(shorter, but they graze obstacles instead of keeping the learned "
-                  "clearance); repaired and fallback paths are always pruned."),
+                  "Pull the network's collision-free paths tight under the check (off: keep the "
+                  "clearance it learned from its teacher); search paths are always pulled."),
+    ParameterSpec("network_mode", ParameterType.PARAMETER_STRING,
+                  "When the network is asked before the search: auto (where a probe of the map "
+                  "shows it near-optimal and cheaper than searching), always, or off.",
+                  constraints="one of auto, always, off"),
     ParameterSpec("use_default_start", ParameterType.PARAMETER_BOOL,
                   "Use default_start as the start until a pose arrives on initialpose (so a "
                   "goal alone yields a plan); off rejects goals before any initialpose."),
@@ -160,7 +166,7 @@ def default_values() -> dict[str, Any]:
         "device": str(core.device),
         "torch_threads": 1,
         "goal_tolerance": float(core.goal_tolerance_m),
-        "max_recall_steps": int(core.max_recall_steps),
+        "max_recall_steps": int(core.max_recall_steps or 0),
         "network_attempts": int(core.network_attempts),
         "robot_radius": float(core.blocking.robot_radius_m),
         "occupied_threshold": int(core.blocking.occupied_threshold),
@@ -168,6 +174,7 @@ def default_values() -> dict[str, Any]:
         "repair_enabled": bool(core.repair),
         "repair_time_budget": float(core.repair_time_budget_s),
         "shortcut_network_paths": bool(core.shortcut_network),
+        "network_mode": str(core.network_mode.value),
         "use_default_start": True,
         "default_start": [-0.75, 0.75],
     }
@@ -197,8 +204,8 @@ def planner_settings_from_values(values: Mapping[str, Any],
     if radius < 0.0:
         raise ValueError(f"robot_radius must be >= 0 m, got {radius}")
     steps = int(values["max_recall_steps"])
-    if steps < 1:
-        raise ValueError(f"max_recall_steps must be >= 1, got {steps}")
+    if steps < 0:
+        raise ValueError(f"max_recall_steps must be >= 0 (0: the model's), got {steps}")
     threshold = int(values["occupied_threshold"])
     if not 0 <= threshold <= 100:
         raise ValueError(f"occupied_threshold must be in 0..100, got {threshold}")
@@ -215,11 +222,12 @@ def planner_settings_from_values(values: Mapping[str, Any],
                                   unknown_is_obstacle=bool(values["unknown_is_obstacle"]),
                                   robot_radius_m=radius)
         planner = replace(base if base is not None else PlannerConfig(),
-                          goal_tolerance_m=goal_tolerance, max_recall_steps=steps,
+                          goal_tolerance_m=goal_tolerance, max_recall_steps=steps or None,
                           network_attempts=int(values["network_attempts"]),
                           blocking=blocking, repair=bool(values["repair_enabled"]),
                           repair_time_budget_s=budget, device=device,
-                          shortcut_network=bool(values["shortcut_network_paths"]))
+                          shortcut_network=bool(values["shortcut_network_paths"]),
+                          network_mode=str(values["network_mode"]).strip())
     except (TypeError, ValueError) as exc:
         raise ValueError(str(exc)) from exc
     default_start = (start[0], start[1]) if bool(values["use_default_start"]) else None

@@ -24,8 +24,7 @@ import numpy as np
 import rclpy
 from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped
 from lstm_planner_core.occupancy_map import OccupancyMap
-from lstm_planner_core.planner import (LearnedPlanner, ModelLoadError, NetworkProposer,
-                                       PlannerConfig)
+from lstm_planner_core.planner import LearnedPlanner, ModelLoadError, PlannerConfig
 from lstm_planner_core.planner_types import PlanResult, PlanStatus
 from lstm_planner_msgs.srv import PlanPath
 from nav_msgs.msg import OccupancyGrid, Path
@@ -143,8 +142,7 @@ class PlannerNode(Node):
                                                 base=self._settings.planner)
         if settings.planner != self._settings.planner:
             # Same loaded weights, new settings (the per-map caches start afresh).
-            proposer = NetworkProposer(self._planner.proposer.model, settings.planner)
-            self._planner = LearnedPlanner(proposer, settings.planner)
+            self._planner.reconfigure(settings.planner)
         self._settings = settings
         self.get_logger().info(f"parameters updated: {settings.planner}")
 
@@ -167,7 +165,9 @@ class PlannerNode(Node):
         """Plan once on an empty map, so the first real goal does not pay torch's start-up."""
         grid = np.zeros((WARM_UP_CELLS, WARM_UP_CELLS), dtype=np.int8)
         occupancy = OccupancyMap(grid, 2.0 / WARM_UP_CELLS, (-1.0, -1.0))
-        result = planner.plan(occupancy, np.array([-0.5, -0.5]), np.array([0.5, 0.5]))
+        # The network alone: an empty map's straight line would not run it.
+        result = planner.plan(occupancy, np.array([-0.5, -0.5]), np.array([0.5, 0.5]),
+                              allow_repair=False)
         self.get_logger().debug(f"warm-up plan: {result.status.name} in "
                                 f"{1e3 * result.planning_time_s:.0f} ms")
 
