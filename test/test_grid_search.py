@@ -240,3 +240,15 @@ def test_planner_on_a_map_with_origin_and_resolution() -> None:
     assert not polyline_blocked(occ.blocked(), occ.world_to_cell(result.path_m)).any()
     assert np.array_equal(result.path_m[0], (-2.5, 3.0))
     assert isinstance(planner, LearnedPlanner)
+
+
+def test_the_public_api_plans_a_map_file(tmp_path: Path) -> None:
+    from lstm_planner_core import (LearnedPlanner as Planner, PlannerConfig as Config,
+                                   PlanResult, PlanStatus as Status, load_map, save_map)
+    grid = np.zeros((30, 30), dtype=np.int8)
+    grid[0:25, 15] = 100
+    save_map(OccupancyMap(grid, 0.1), tmp_path / "m.yaml")
+    result = Planner(StraightLine(), Config()).plan(load_map(tmp_path / "m.yaml"), (0.5, 0.5),
+                                                    (2.5, 0.5))
+    assert isinstance(result, PlanResult) and result.status == Status.SUCCESS
+    assert result.path_m[:, 1].max() > 2.5                      # over the wall's free end
