@@ -3,7 +3,8 @@
 Methods (all on the same maps and the same start/goal queries):
 
 - ``learned (network only)``: the CAE + LSTM recall, checked, no repair (SUCCESS iff free);
-- ``learned (guarantee)``: recall, exact check, RRT-Connect repair, OMPL fallback;
+- ``learned (guarantee)``: the planner as deployed: the straight line where free, the network
+  where its map's policy says it pays, the exact check, the complete grid search otherwise;
 - ``RRT-Connect + shortcut``, ``RRT + paper refinement``: the expert module's OMPL teachers;
 - ``RRT* (fixed time)``: OMPL RRT* for a fixed wall time per query.
 

@@ -2,7 +2,7 @@
 
 Output is JSON Lines, one object per query in input order::
 
-    {"status": "SUCCESS" | an error name, "source": "network" | "repair" | "fallback" | null,
+    {"status": "SUCCESS" | an error name, "source": "direct" | "network" | "search" | null,
      "path": [[x, y], ...], "planning_time_s": t}
 
 The exit code is 0 when every query was processed, whatever its status; bad arguments and
@@ -35,9 +35,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     """Add the ``plan`` sub-command."""
     parser = subparsers.add_parser(
         "plan", help="plan paths on a map with a trained model (JSON Lines out)",
-        description="Plan collision-free paths with the learned planner: the network proposes, "
-                    "the exact check verifies on the full-resolution map, RRT-Connect repairs "
-                    "and OMPL falls back (unless --no-repair). Prints one JSON object per "
+        description="Plan collision-free paths with the learned planner: the straight line "
+                    "where it is free, the network where it pays (--network-mode), the exact "
+                    "check on the full-resolution map, and the complete grid search for "
+                    "everything else (unless --no-repair). Prints one JSON object per "
                     "query: status, source, path [[x, y], ...] (metres), planning_time_s.",
         formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     parser.add_argument("--map", required=True, type=Path, metavar="MAP.yaml",
@@ -56,6 +57,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--no-repair", action="store_true",
                         help="network only: SUCCESS iff the network's path is collision-free, "
                              "the network's path is returned either way")
+    parser.add_argument("--network-mode", choices=("auto", "always", "off"), default="auto",
+                        help="when the network is asked before the search: auto = where a "
+                             "probe of the map shows it near-optimal and cheaper")
     parser.add_argument("--robot-radius", type=float, default=0.0, metavar="M",
                         help="inflate obstacles by this radius (metres)")
     parser.add_argument("--device", default="cpu", help="torch device: cpu, cuda, cuda:N, auto")
@@ -73,7 +77,7 @@ def add_attempts_argument(parser: argparse.ArgumentParser) -> None:
     """``--attempts``: the planner's ``network_attempts`` (``plan`` and ``benchmark``)."""
     from lstm_planner_core.symmetric_recall import MAX_ATTEMPTS
     parser.add_argument("--attempts", type=int, default=MAX_ATTEMPTS, metavar="K",
-                        help="network recalls per query at most before repair: while the "
+                        help="network recalls per query at most before the search: while the "
                              "path collides, recall again on the mirrored / rotated map "
                              f"(1..{MAX_ATTEMPTS}; 1 = one recall)")
 
@@ -89,7 +93,8 @@ def run(args: argparse.Namespace) -> int:
     try:
         config = PlannerConfig(blocking=BlockingConfig(robot_radius_m=args.robot_radius),
                                repair=not args.no_repair, device=args.device,
-                               recall_threads=args.threads, network_attempts=args.attempts)
+                               recall_threads=args.threads, network_attempts=args.attempts,
+                               network_mode=args.network_mode)
     except ValueError as exc:
         raise UserError(str(exc)) from exc
     model_dir = args.model if args.model is not None else default_model_dir()
@@ -191,7 +196,7 @@ def save_plan_png(occupancy: OccupancyMap, blocking: BlockingConfig, starts_m: n
     width = 6.0 * min(2.0, max(0.5, (x1 - x0) / max(y1 - y0, 1e-9)))
     fig, ax = plt.subplots(figsize=(width, 6.0))
     draw_occupancy(ax, occupancy, occupancy.blocked(blocking))
-    colours = {"network": "tab:blue", "repair": "tab:orange", "fallback": "tab:purple"}
+    colours = {"network": "tab:blue", "search": "tab:orange", "direct": "tab:purple"}
     for start, goal, result in zip(starts_m, goals_m, results):
         if result.path_m.shape[0] >= 2:
             colour = colours.get(result.source.value, "tab:blue") if result.source else "red"
@@ -200,8 +205,8 @@ def save_plan_png(occupancy: OccupancyMap, blocking: BlockingConfig, starts_m: n
         ax.plot(*start, "o", color="tab:green", ms=5)
         ax.plot(*goal, "*", color="tab:red", ms=8)
     ok = sum(r.ok for r in results)
-    ax.set_title(f"{ok}/{len(results)} planned (blue network, orange repair, purple "
-                 f"fallback, red dashed failed)", fontsize=9)
+    ax.set_title(f"{ok}/{len(results)} planned (blue network, orange search, purple "
+                 f"straight line, red dashed failed)", fontsize=9)
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.set_aspect("equal")

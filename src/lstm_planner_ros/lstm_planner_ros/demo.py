@@ -72,7 +72,7 @@ def demo_model(arg: str | None, scratch: Path) -> tuple[str, str]:
         return str(shipped), f"shipped model {shipped}"
     tiny = write_tiny_model(scratch / "tiny_model")
     return str(tiny), (f"NOTE: no shipped model is installed ({shipped}); using an UNTRAINED "
-                       "tiny model, so the path comes from the planner's OMPL repair")
+                       "tiny model, so the path comes from the planner's grid search")
 
 
 def planner_executable() -> Path:

@@ -31,7 +31,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--map", metavar="YAML",
                         help="plan on this map_server file (default: the node's latest map)")
     parser.add_argument("--frame-id", default="", help="frame of start and goal ('' = map's)")
-    parser.add_argument("--no-repair", action="store_true", help="forbid OMPL repair")
+    parser.add_argument("--no-repair", action="store_true",
+                        help="the network alone answers (no grid search)")
     parser.add_argument("--timeout", type=float, default=10.0, help="seconds to wait")
     parser.add_argument("--json", metavar="FILE", help="also write the answer as JSON")
     return parser
