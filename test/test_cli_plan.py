@@ -57,8 +57,8 @@ def test_single_query_to_stdout(capsys: pytest.CaptureFixture, model_dir: Path,
     assert len(lines) == 1
     record = json.loads(lines[0])
     assert set(record) == {"status", "source", "path", "planning_time_s"}
-    assert record["status"] == "SUCCESS" and record["source"] in ("network", "repair",
-                                                                 "fallback")
+    assert record["status"] == "SUCCESS" and record["source"] in ("direct", "network",
+                                                                 "search")
     path = np.array(record["path"])
     assert path[0].tolist() == [-1.5, -1.0] and path[-1].tolist() == [1.5, -1.0]
     assert path_is_free_m(load_map(map_yaml), path)

@@ -128,7 +128,7 @@ def test_plan_result_to_response():
     ok = PlanResult(PlanStatus.SUCCESS, np.array([[0.0, 0.0], [0.5, 0.5]]), PathSource.SEARCH,
                     0.0125)
     resp = conv.plan_result_to_response(ok, "map", Time(sec=1))
-    assert resp.error_code == R.NONE and resp.error_msg == "" and resp.source == "repair"
+    assert resp.error_code == R.NONE and resp.error_msg == "" and resp.source == "search"
     assert conv.seconds_from_duration(resp.planning_time) == pytest.approx(0.0125)
     assert len(resp.path.poses) == 2 and resp.path.header.frame_id == "map"
     bad = PlanResult(PlanStatus.NO_VALID_PATH, np.array([[0.0, 0.0], [0.5, 0.5]]), None, 0.2,

@@ -1,8 +1,8 @@
 """planner_node end to end over real DDS: the node runs as a subprocess from install/.
 
 Needs ``make build`` (the node runs from install/lstm_planner_ros/lib/lstm_planner_ros/). The
-model is an untrained tiny CAE + LSTM: its paths are poor, the planner's repair and fallback
-make them valid, which is what the node must publish. ROS traffic is isolated by conftest.py
+model is an untrained tiny CAE + LSTM: its paths are poor, the planner's complete search
+makes them valid, which is what the node must publish. ROS traffic is isolated by conftest.py
 (localhost discovery, a per-run domain id and log directory).
 """
 
@@ -264,7 +264,7 @@ def test_no_map_and_no_start_are_answered(driver, nodes, rosout):
 def test_service_round_trip_on_latest_and_given_map(driver, nodes):
     answer = call(driver, request())
     assert answer.error_code == R.NONE, answer.error_msg
-    assert answer.source in ("network", "repair", "fallback")
+    assert answer.source in ("direct", "network", "search")
     assert conv.seconds_from_duration(answer.planning_time) > 0.0
     assert_valid_path(answer.path, paper_map(), START, GOAL)
     occ = other_map()
