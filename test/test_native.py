@@ -11,7 +11,7 @@ import torch
 
 from lstm_fixtures import TINY_LSTM, TINY_RESIDUAL, random_model
 from lstm_planner_core import native
-from lstm_planner_core.expert import CellWalkChecker
+from lstm_planner_core.cell_walk import CellWalkChecker
 from lstm_planner_core.recall import RecallConfig, RecallError, Recaller
 
 torch.set_num_threads(1)

@@ -2,7 +2,7 @@
 
 Three hot loops are in C: the LSTM's recall steps (``recall_kernel.c``, used by
 :mod:`native_recall`), the conservative cell-walk segment check (``cell_walk.c``, used by
-:class:`lstm_planner_core.expert.CellWalkChecker`) and the planner's complete grid search with
+:class:`lstm_planner_core.cell_walk.CellWalkChecker`) and the planner's complete grid search with
 its string pulling (``grid_search.c``, used by :mod:`lstm_planner_core.grid_search`). All are
 accelerators of Python code that
 stays in the project as the reference and the fallback: where no C compiler is found, or the
