@@ -18,7 +18,6 @@ import numpy as np
 from scipy import ndimage
 
 from lstm_planner_core import native
-from lstm_planner_core.collision import points_blocked
 
 # Cells within this distance (cell units) of a segment count as touched.
 CHECK_TOLERANCE_CELL = 1e-6

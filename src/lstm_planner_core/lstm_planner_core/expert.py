@@ -21,8 +21,9 @@ Teachers (:class:`Teacher`):
 Validity: every SOLVED path is collision-free by the exact closed-square segment check of
 :mod:`lstm_planner_core.collision` on ``occupancy.blocked(blocking)``; it is checked at the end
 and reported as NO_SOLUTION otherwise. OMPL's motion checks use
-:class:`lstm_planner_core.cell_walk.CellWalkChecker`, a pure Python cell walk that is conservative with respect to that check (it also blocks cells within
-1e-6 cells of the segment), so OMPL never accepts a motion the final check rejects.
+:class:`lstm_planner_core.cell_walk.CellWalkChecker`, a pure Python cell walk that is
+conservative with respect to that check (it also blocks cells within 1e-6 cells of the
+segment), so OMPL never accepts a motion the final check rejects.
 
 Determinism: OMPL draws all its randomness from RNG instances that take their seeds, when they
 are constructed, from one process-wide seed generator (``ompl.util.RNG.setSeed``; calling it

@@ -15,8 +15,8 @@ map, so a query between two components is answered NO_PATH without a search.
 The C kernel (``native/grid_search.c``) holds a per-map workspace that every query reuses; the
 pure-Python version here is the reference and the fallback where no C compiler is found (the
 same algorithm, costs and tie-breaking rule, so paths of the same length; among exactly tied
-heap entries the two may pick different but equally short paths; much slower). Neither is thread-safe on one
-instance: :class:`GridSearch` serialises its queries with a lock.
+heap entries the two may pick different but equally short paths; much slower). Neither is
+thread-safe on one instance: :class:`GridSearch` serialises its queries with a lock.
 
 All coordinates here are continuous *cell* coordinates ``(col, row)``.
 """

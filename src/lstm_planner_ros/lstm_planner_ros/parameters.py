@@ -84,7 +84,8 @@ PLANNER_PARAMETERS: tuple[ParameterSpec, ...] = (
                   "= the number the model was trained and evaluated with (its checkpoint's).",
                   int_range=(0, 100_000)),
     ParameterSpec("network_attempts", ParameterType.PARAMETER_INTEGER,
-                  "Recalls per query at most before the search: while the network's path collides, "
+                  "Recalls per query at most before the search: while the network's path "
+                  "collides, "
                   "the query is recalled again on the mirrored or rotated map (1..8; 1 = one "
                   "recall).", int_range=(1, MAX_ATTEMPTS)),
     ParameterSpec("robot_radius", ParameterType.PARAMETER_DOUBLE,
