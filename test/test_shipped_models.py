@@ -1,0 +1,108 @@
+"""The shipped models' quality floors (network only, the exact check) and the planner's
+recorded outputs: a change that makes the models or the planner worse, or changes a path,
+fails here."""
+
+from __future__ import annotations
+
+import hashlib
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from lstm_planner_core.environments import environment_preset, generate_environment
+from lstm_planner_core.evaluate import evaluate_queries, random_queries
+from lstm_planner_core.map_io import load_map
+from lstm_planner_core.planner import LearnedPlanner, PlannerConfig
+from lstm_planner_core.recall import Recaller, model_recall_config
+
+ROOT = Path(__file__).resolve().parents[1]
+PAPER_MAPS = sorted((ROOT / "models" / "paper" / "maps").glob("map_*.yaml"))
+
+
+def recaller(name: str) -> Recaller:
+    planner = LearnedPlanner.from_model_dir(ROOT / "models" / name, PlannerConfig())
+    model = planner.proposer.model
+    return Recaller(model, model_recall_config(model))
+
+
+@pytest.mark.parametrize("name,floor", [("paper", 0.97), ("general", 0.85)])
+def test_network_only_success_on_the_paper_maps(name: str, floor: float) -> None:
+    rec = recaller(name)
+    rates = []
+    for k, path in enumerate(PAPER_MAPS):
+        starts, goals = random_queries(60, seed=1000 + k)
+        run = evaluate_queries(rec, load_map(path), starts, goals, name=path.stem, attempts=8)
+        rates.append(run.evaluation.success_rate)
+    assert np.mean(rates) >= floor, rates
+
+
+def test_general_plans_maps_it_never_saw() -> None:
+    """models/general on unseen maps of the varied generator (seeds no training set used)."""
+    rec = recaller("general")
+    rates = []
+    for seed in range(31_000_000, 31_000_006):
+        env = generate_environment(seed, environment_preset("varied"))
+        starts, goals = random_queries(60, seed=seed)
+        run = evaluate_queries(rec, env.occupancy, starts, goals, attempts=8)
+        rates.append(run.evaluation.success_rate)
+    assert np.mean(rates) >= 0.85, rates
+    # models/paper knows its maps, not these: the general model must be the better one here.
+    paper = recaller("paper")
+    paper_rates = []
+    for seed in range(31_000_000, 31_000_006):
+        env = generate_environment(seed, environment_preset("varied"))
+        starts, goals = random_queries(60, seed=seed)
+        paper_rates.append(evaluate_queries(paper, env.occupancy, starts, goals,
+                                            attempts=8).evaluation.success_rate)
+    assert np.mean(rates) > np.mean(paper_rates) + 0.2
+
+
+def digest(results: list) -> str:
+    h = hashlib.sha256()
+    for r in results:
+        h.update(r.status.name.encode())
+        h.update((r.source.value if r.source else "-").encode())
+        h.update(np.ascontiguousarray(r.path_m, dtype=np.float64).tobytes())
+    return h.hexdigest()[:16]
+
+
+# The search's answers to the 500 queries below (sha256 of statuses, sources and path bytes).
+# A deliberate change of the planner's answers updates it, with the reason in the commit.
+RECORDED_SEARCH = "b83ff027fbc927f3"
+
+
+def paper_queries(k: int, n: int) -> tuple[np.ndarray, np.ndarray]:
+    rng = np.random.default_rng(k)
+    return rng.uniform(-1.0, 1.0, (n, 2)), rng.uniform(-1.0, 1.0, (n, 2))
+
+
+def test_planner_outputs_are_recorded_and_reproducible_bit_for_bit() -> None:
+    """500 queries on the paper maps from two planners, batched and one by one: the same
+    bytes, and the same as recorded."""
+    planners = [LearnedPlanner.from_model_dir(ROOT / "models" / "general", PlannerConfig())
+                for _ in range(2)]
+    fingerprints = []
+    for planner in planners:
+        results = []
+        for k, path in enumerate(PAPER_MAPS):
+            occ = load_map(path)
+            starts, goals = paper_queries(k, 50)
+            batch = planner.plan_batch(occ, starts, goals)
+            singles = [planner.plan(occ, s, g) for s, g in zip(starts[:10], goals[:10])]
+            assert digest(batch[:10]) == digest(singles)
+            results += batch
+        fingerprints.append(digest(results))
+        assert sum(r.ok for r in results) > 300
+    assert fingerprints[0] == fingerprints[1]
+    assert fingerprints[0] == RECORDED_SEARCH
+
+
+def test_network_paths_are_reproducible_bit_for_bit() -> None:
+    runs = []
+    for _ in range(2):
+        planner = LearnedPlanner.from_model_dir(ROOT / "models" / "general", PlannerConfig())
+        occ = load_map(PAPER_MAPS[0])
+        starts, goals = paper_queries(0, 30)
+        runs.append(digest(planner.plan_batch(occ, starts, goals, allow_repair=False)))
+    assert runs[0] == runs[1]
