@@ -533,3 +533,23 @@ def test_the_planner_asks_for_the_next_attempt_only_while_the_proposal_collides(
     line = StraightLine()
     LearnedPlanner(line, FAST).plan(occ, START, GOAL)
     assert line.calls == [1]
+
+
+def test_the_final_check_rejects_what_an_earlier_stage_got_wrong(monkeypatch) -> None:
+    """Faults injected after the proposal's check (a pulling that cuts through the wall, a
+    search that returns the straight line): the last check must catch both."""
+    from lstm_planner_core.grid_search import GridSearch, SearchResult, SearchStatus
+    from lstm_planner_core.map_context import MapContext as Context
+    occ = wall_map()
+    planner = LearnedPlanner(ViaPoints(OVER), FAST)
+    monkeypatch.setattr(Context, "pull", lambda self, path: path[[0, -1]])
+    result = planner.plan(occ, START, GOAL)
+    assert result.status == PlanStatus.NO_VALID_PATH and "final" in result.message
+    monkeypatch.undo()
+
+    def straight(self, start_cell, goal_cell, time_limit_s):
+        return SearchResult(SearchStatus.FOUND, np.stack([start_cell, goal_cell]), 1)
+    monkeypatch.setattr(GridSearch, "plan", straight)
+    result = LearnedPlanner(StraightLine(), replace(FAST, network_mode="off")).plan(
+        occ, START, GOAL)
+    assert result.status == PlanStatus.NO_VALID_PATH and "final" in result.message
