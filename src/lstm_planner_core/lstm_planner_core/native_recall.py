@@ -23,7 +23,7 @@ import numpy as np
 from lstm_planner_core.native import F32P, NativeUnavailable, library
 
 if TYPE_CHECKING:
-    from lstm_planner_core.recall import RecallConfig, _Engine
+    from lstm_planner_core.recall_engine import NumpyEngine, RecallConfig
 
 _MAX_LAYERS = 8   # MAX_LAYERS in the C file
 _CHUNK = 16       # CHUNK in the C file: gate widths are padded to a multiple of it
@@ -67,7 +67,7 @@ def _packed(w: np.ndarray) -> np.ndarray:
 
 
 class NativeEngine:
-    """The recall loop of a numpy :class:`~lstm_planner_core.recall._Engine` in C.
+    """The recall loop of a numpy :class:`~lstm_planner_core.recall_engine.NumpyEngine` in C.
 
     Takes the numpy engine's prepared float32 weights (one preparation for both engines) and
     offers the same :meth:`gate_const` and :meth:`run`.
@@ -77,7 +77,7 @@ class NativeEngine:
             runs (float64 weights, more than 8 layers).
     """
 
-    def __init__(self, engine: "_Engine") -> None:
+    def __init__(self, engine: "NumpyEngine") -> None:
         if engine.dtype != np.float32:
             raise NativeUnavailable("the native kernel runs float32 only")
         if len(engine.fused_t) > _MAX_LAYERS:
@@ -143,7 +143,7 @@ class NativeEngine:
             config: "RecallConfig", images: np.ndarray | None = None,
             image_index: np.ndarray | None = None
             ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """As :meth:`lstm_planner_core.recall._Engine.run`."""
+        """As :meth:`lstm_planner_core.recall_engine.NumpyEngine.run`."""
         b = starts.shape[0]
         image_size = images.shape[-1] if self._engine.patch_size else 0
         gc = np.asarray(gate_const, dtype=np.float32)
