@@ -87,6 +87,7 @@ class MapRow:
     ompl_qps: float
     astar_p50_ms: float
     astar_qps: float
+    network_policy: str = ""
 
     @property
     def network_share(self) -> float:
@@ -181,7 +182,8 @@ def benchmark_map(planner: LearnedPlanner, name: str, occ: OccupancyMap, queries
         ompl_p50_ms=float(np.median(ompl_times) * 1e3) if ompl_times else math.nan,
         ompl_qps=len(ompl_times) / sum(ompl_times) if ompl_times else math.nan,
         astar_p50_ms=float(np.median(astar_times) * 1e3) if astar_times else math.nan,
-        astar_qps=len(astar_times) / sum(astar_times) if astar_times else math.nan)
+        astar_qps=len(astar_times) / sum(astar_times) if astar_times else math.nan,
+        network_policy=planner.network_policy(occ).reason)
     drawn = [r.path_m for r in results[:: max(1, n // 6)] if r.ok][:6]
     return row, drawn
 
@@ -215,8 +217,8 @@ def markdown(rows: list[MapRow], model: str, config: MapBenchmarkConfig) -> str:
         "| map | cells | queries | valid | in collision | sources | rerun identical | "
         "length / optimum: median, p90, p99, max | p50 / p95 / max [ms] | first query [ms] | "
         "OMPL solved | OMPL p50 [ms] | A* p50 [ms] | p50 vs OMPL | p50 vs A* | batched [q/s] | "
-        "batched vs OMPL |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+        "batched vs OMPL | batched vs A* |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         sources = ", ".join(f"{k} {v}" for k, v in sorted(r.sources.items())) or "-"
         lines.append(
@@ -227,11 +229,14 @@ def markdown(rows: list[MapRow], model: str, config: MapBenchmarkConfig) -> str:
             f"{_f(r.first_query_ms, 1)} "
             f"| {_f(100 * r.ompl_solved_rate, 0)}% | {_f(r.ompl_p50_ms)} | {_f(r.astar_p50_ms)} "
             f"| {_f(r.p50_ms / r.ompl_p50_ms, 2)}x | {_f(r.p50_ms / r.astar_p50_ms, 2)}x | "
-            f"{r.batched_qps:.0f} | {_f(r.batched_qps / r.ompl_qps, 1)}x |")
+            f"{r.batched_qps:.0f} | {_f(r.batched_qps / r.ompl_qps, 1)}x | "
+            f"{_f(r.batched_qps / r.astar_qps, 1)}x |")
     lines += ["", "Length: the scenario's optimum is 8-connected without corner cutting; the "
               "planner's paths are pulled tight (any angle), so they can be shorter. Latency: "
               "one `plan` call, after the first query of the map. First query: a fresh map "
-              "cache, the map's per-map work included."]
+              "cache, the map's per-map work included.", "", "The network policy of each map "
+              "(decided once, from counted work):", ""]
+    lines += [f"- {r.name}: {r.network_policy}" for r in rows]
     return "\n".join(lines) + "\n"
 
 
