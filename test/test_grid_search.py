@@ -252,3 +252,34 @@ def test_the_public_api_plans_a_map_file(tmp_path: Path) -> None:
                                                     (2.5, 0.5))
     assert isinstance(result, PlanResult) and result.status == Status.SUCCESS
     assert result.path_m[:, 1].max() > 2.5                      # over the wall's free end
+
+
+@pytest.mark.parametrize("mode", ["auto", "always", "off"])
+def test_planner_properties_on_random_maps_and_points(mode: str) -> None:
+    """Random maps, resolutions, origins and points (a third on grid lines and corners), one
+    by one and batched: every SUCCESS path is free by the exact check and ends exactly at the
+    query; NO_VALID_PATH only between cells that no free path joins (flood fill apart)."""
+    from scipy import ndimage
+    rng = np.random.default_rng({"auto": 1, "always": 2, "off": 3}[mode])
+    for _ in range(40):
+        rows, cols = (int(v) for v in rng.integers(3, 30, 2))
+        grid = np.where(rng.random((rows, cols)) < rng.uniform(0.0, 0.5), 100, 0)
+        occ = OccupancyMap(grid.astype(np.int8), float(rng.choice([0.05, 0.37])),
+                           (float(rng.uniform(-5, 5)), float(rng.uniform(-5, 5))))
+        planner = LearnedPlanner(StraightLine(), PlannerConfig(network_mode=mode))
+        blocked = occ.blocked()
+        labels, _ = ndimage.label(~blocked)
+        for q in range(10):
+            cells = rng.uniform(0, [cols, rows], (2, 2))
+            if q % 3 == 0:
+                cells = np.round(cells * 2) / 2
+            pts = occ.cell_to_world(cells)
+            result = (planner.plan(occ, pts[0], pts[1]) if q % 2
+                      else planner.plan_batch(occ, pts[:1], pts[1:])[0])
+            if result.ok:
+                assert not polyline_blocked(blocked, occ.world_to_cell(result.path_m)).any()
+                assert np.array_equal(result.path_m[0], pts[0])
+                assert np.array_equal(result.path_m[-1], pts[1])
+            elif result.status == PlanStatus.NO_VALID_PATH:
+                (c0, r0), (c1, r1) = np.floor(cells).astype(int)
+                assert labels[r0, c0] == 0 or labels[r0, c0] != labels[r1, c1]
