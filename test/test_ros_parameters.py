@@ -82,16 +82,29 @@ def test_default_model_is_general_only_once_it_beats_paper(tmp_path, monkeypatch
     from lstm_planner_ros import parameters
     assert parameters.MODEL_FILE == CORE_MODEL_FILE
     share = tmp_path / "share"
-    monkeypatch.setattr(parameters, "share_dir", lambda: share)
-    assert default_model_path() == str(share / "models" / "paper")  # nothing installed
-    general = share / "models" / "general"
+    monkeypatch.setattr(parameters, "models_share_dir", lambda: share)
+    assert default_model_path() == str(share / "paper")  # nothing installed
+    general = share / "general"
     general.mkdir(parents=True)
-    (share / "models" / "paper").mkdir(parents=True)
+    (share / "paper").mkdir(parents=True)
     (general / "model.pt").write_bytes(b"x")
-    assert default_model_path() == str(share / "models" / "paper")  # no metrics: not proven
+    assert default_model_path() == str(share / "paper")  # no metrics: not proven
     (general / "metrics.json").write_text(json.dumps(
         {"unseen": {"mean_success_rate": 0.9},
          "table3_paper_maps": {"mean_success_rate": 0.96},
          "baseline": {"unseen": {"mean_success_rate": 0.2},
                       "table3_paper_maps": {"mean_success_rate": 0.96}}}))
     assert default_model_path() == str(general)
+
+
+def test_model_load_hint_says_where_it_looked_and_how_to_set_model_path(tmp_path, monkeypatch):
+    from lstm_planner_ros import parameters
+    given = parameters.model_load_hint("/no/such/model", "/no/such/model")
+    assert "model_path is set to '/no/such/model'" in given
+    assert "-p model_path:=" in given and "params file" in given
+    monkeypatch.setattr(parameters, "models_share_dir", lambda: None)
+    default = parameters.model_load_hint("", "share/lstm_planner_models/paper")
+    assert "lstm_planner_models" in default and "AMENT_PREFIX_PATH" in default
+    assert "tried 'share/lstm_planner_models/paper'" in default
+    monkeypatch.setattr(parameters, "models_share_dir", lambda: tmp_path)
+    assert f"'{tmp_path}'" in parameters.model_load_hint("", str(tmp_path / "paper"))

@@ -16,6 +16,7 @@
   <exec_depend>ament_index_python</exec_depend>
   <exec_depend>lstm_planner_core</exec_depend>
   <exec_depend>lstm_planner_msgs</exec_depend>
+  <exec_depend>lstm_planner_models</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

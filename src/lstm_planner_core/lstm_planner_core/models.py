@@ -1,8 +1,9 @@
 """Which shipped model plans by default: the one place that decides (CLI and ROS node alike).
 
-Shipped models live in ``models/<name>/`` (a checkout) or ``share/lstm_planner_ros/models/
-<name>/`` (an install), each a directory with ``model.pt``, ``MODEL_CARD.md`` and
-``metrics.json``. ``models/paper`` is the paper-protocol model; ``models/general`` (trained on
+Shipped models belong to the data package ``lstm_planner_models`` (``src/lstm_planner_models/
+<name>/``, linked from the checkout's ``models/<name>``), which installs them to
+``share/lstm_planner_models/<name>/``; each is a directory with ``model.pt``, ``MODEL_CARD.md``
+and ``metrics.json``. ``models/paper`` is the paper-protocol model; ``models/general`` (trained on
 many varied maps, ``scripts/train_general.sh``) becomes the default once it is proven better on
 maps neither model saw (issue 6's rule): its ``metrics.json`` must hold, for the same unseen
 Cs -> Cg evaluation, its own per-map mean success and the paper model's::
@@ -20,11 +21,14 @@ from __future__ import annotations
 
 import json
 import math
+import os
 from dataclasses import dataclass
 from pathlib import Path
 
 from lstm_planner_core.checkpoint import MODEL_FILE
 
+MODELS_PACKAGE = "lstm_planner_models"
+"""The package whose share directory holds the shipped models (one directory per model)."""
 GENERAL = "general"
 PAPER = "paper"
 SHIPPED_MODEL_NAMES = (GENERAL, PAPER)
@@ -104,17 +108,37 @@ def choose_model(models_root: Path) -> ModelChoice:
     return ModelChoice(models_root / PAPER, PAPER, reason)
 
 
+def installed_models_roots(ament_prefix_path: str | None = None) -> list[Path]:
+    """``share/lstm_planner_models`` of every install prefix on ``AMENT_PREFIX_PATH`` (in its
+    order) that has one: where a colcon install keeps the shipped models. Read from the
+    environment (as ament_index does), so the core needs nothing of ROS."""
+    value = os.environ.get("AMENT_PREFIX_PATH", "") if ament_prefix_path is None \
+        else ament_prefix_path
+    roots = []
+    for prefix in value.split(os.pathsep):
+        root = Path(prefix) / "share" / MODELS_PACKAGE
+        if prefix and root.is_dir() and root not in roots:
+            roots.append(root)
+    return roots
+
+
+def default_model_roots() -> list[Path]:
+    """Where :func:`default_model_dir` looks, in order: ``./models``, the ``models`` of the
+    source checkout this module lives in, then the installed ``share/lstm_planner_models``."""
+    roots = [Path.cwd() / "models", Path(__file__).resolve().parents[3] / "models"]
+    return roots + [r for r in installed_models_roots() if r not in roots]
+
+
 def default_model_dir(roots: list[Path] | None = None) -> Path:
-    """The default shipped model directory of a checkout.
+    """The default shipped model directory.
 
     Args:
-        roots: ``models`` directories searched in order; default: ``./models``, then the
-            ``models`` of the source checkout this module lives in. The first root whose
-            choice (:func:`choose_model`) exists as a directory decides; when none does,
-            ``<first root>/paper`` (so the caller's error names it).
+        roots: ``models`` directories searched in order; default: :func:`default_model_roots`.
+            The first root whose choice (:func:`choose_model`) exists as a directory decides;
+            when none does, ``<first root>/paper`` (so the caller's error names it).
     """
     if roots is None:
-        roots = [Path.cwd() / "models", Path(__file__).resolve().parents[3] / "models"]
+        roots = default_model_roots()
     for root in roots:
         choice = choose_model(root)
         if choice.path.is_dir():
@@ -124,4 +148,5 @@ def default_model_dir(roots: list[Path] | None = None) -> Path:
 
 __all__ = ["ModelChoice", "SHIPPED_MODEL_NAMES", "METRICS_FILE", "PROMOTION_METRIC",
            "PAPER_MAPS_METRIC", "general_beats_paper", "choose_model",
+           "MODELS_PACKAGE", "installed_models_roots", "default_model_roots",
            "default_model_dir"]

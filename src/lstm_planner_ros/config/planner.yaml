@@ -7,7 +7,7 @@
 planner_node:
   ros__parameters:
     # Model directory holding model.pt; "" = the shipped model installed in
-    # share/lstm_planner_ros/models/ (general when its metrics.json shows it beating paper on
+    # share/lstm_planner_models/ (general when its metrics.json shows it beating paper on
     # unseen maps, as shipped; else paper). Read at start-up only.
     model_path: ""
     # Torch device for recall: cpu, cuda, cuda:N or auto. Read at start-up only.

@@ -32,11 +32,13 @@ from lstm_planner_ros.cli_common import print_path, split_argv, write_json, xy_a
 from lstm_planner_ros.harness import (NodeProcess, RosoutWatcher, installed_executable,
                                       spin_until, write_tiny_model)
 from lstm_planner_ros.parameters import (default_model_path, default_values,
-                                         planner_settings_from_values, share_dir)
+                                         models_share_dir, planner_settings_from_values,
+                                         share_dir)
 from lstm_planner_ros.qos import MAP_QOS, PLAN_QOS, POSE_QOS
 from lstm_planner_ros.send_goal import draw_png
 
-BUILTIN_MAP = Path("models") / "paper" / "maps" / "map_00.yaml"
+BUILTIN_MAP = Path("paper") / "maps" / "map_00.yaml"
+"""The shipped map, relative to share/lstm_planner_models/."""
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -56,7 +58,7 @@ def demo_map(arg: str | None) -> tuple[OccupancyMap, str]:
     """The map to show and where it came from."""
     if arg:
         return load_map(arg), arg
-    share = share_dir()
+    share = models_share_dir()
     if share is not None and (share / BUILTIN_MAP).is_file():
         return load_map(share / BUILTIN_MAP), str(share / BUILTIN_MAP)
     from lstm_planner_core.environments import generate_environment

@@ -16,7 +16,7 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
-from lstm_planner_core.models import choose_model
+from lstm_planner_core.models import MODELS_PACKAGE, choose_model
 from lstm_planner_core.occupancy_map import BlockingConfig
 from lstm_planner_core.planner import PlannerConfig
 from lstm_planner_core.symmetric_recall import MAX_ATTEMPTS
@@ -67,7 +67,7 @@ class ParameterSpec:
 PLANNER_PARAMETERS: tuple[ParameterSpec, ...] = (
     ParameterSpec("model_path", ParameterType.PARAMETER_STRING,
                   "Model directory (holding model.pt) loaded once at start-up; empty means the "
-                  "shipped model installed in share/lstm_planner_ros/models/.", read_only=True),
+                  "shipped model installed in share/lstm_planner_models/.", read_only=True),
     ParameterSpec("device", ParameterType.PARAMETER_STRING,
                   "Torch device for recall: cpu, cuda, cuda:N or auto.", read_only=True,
                   constraints="one of cpu, cuda, cuda:N, auto"),
@@ -129,27 +129,54 @@ class PlannerNodeSettings:
     torch_threads: int = 1
 
 
-def share_dir() -> Path | None:
-    """This package's installed share directory, or None when ament_index does not know it."""
+def share_dir(package: str = PACKAGE) -> Path | None:
+    """``package``'s installed share directory (default: this one's), or None when ament_index
+    does not know it."""
     try:
         from ament_index_python.packages import (PackageNotFoundError,
                                                  get_package_share_directory)
     except ImportError:
         return None
     try:
-        return Path(get_package_share_directory(PACKAGE))
+        return Path(get_package_share_directory(package))
     except (PackageNotFoundError, OSError, ValueError):
         return None
 
 
+def models_share_dir() -> Path | None:
+    """The installed share directory of the shipped models' package (lstm_planner_models)."""
+    return share_dir(MODELS_PACKAGE)
+
+
 def default_model_path() -> str:
-    """The shipped model installed in share/, chosen by the core's one rule
+    """The shipped model installed in share/lstm_planner_models/, chosen by the core's one rule
     (:func:`lstm_planner_core.models.choose_model`: ``general`` once its metrics show it
     beating ``paper`` on unseen maps, else ``paper``, also when absent, so the start-up error
     says where it looked)."""
-    share = share_dir()
-    models = (share if share is not None else Path("share") / PACKAGE) / "models"
-    return str(choose_model(models).path)
+    share = models_share_dir()
+    return str(choose_model(share if share is not None else Path("share") / MODELS_PACKAGE).path)
+
+
+def model_load_hint(given: str, resolved: str) -> str:
+    """What a start-up error adds when the model cannot be loaded: where the node looked and
+    how to point it elsewhere.
+
+    Args:
+        given: the model_path parameter as set ("" = the shipped default).
+        resolved: the directory the node tried to load.
+    """
+    if given.strip():
+        where = f"model_path is set to '{given}'"
+    else:
+        share = models_share_dir()
+        where = ("model_path is empty, so the node looked for the shipped model in "
+                 + (f"'{share}'" if share is not None else
+                    f"the share directory of package {MODELS_PACKAGE}, which is not installed "
+                    "in any prefix of AMENT_PREFIX_PATH (build it with colcon and source "
+                    "install/setup.bash)"))
+    return (f"{where}; tried '{resolved}'. Point model_path at a directory holding model.pt: "
+            "--ros-args -p model_path:=/path/to/model, or model_path in the params file "
+            "(config/planner.yaml)")
 
 
 def default_values() -> dict[str, Any]:

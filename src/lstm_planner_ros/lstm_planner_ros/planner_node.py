@@ -38,7 +38,8 @@ from rclpy.parameter import Parameter
 
 from lstm_planner_ros import conversions as conv
 from lstm_planner_ros.parameters import (PLANNER_PARAMETERS, PlannerNodeSettings,
-                                         default_values, planner_settings_from_values)
+                                         default_values, model_load_hint,
+                                         planner_settings_from_values)
 from lstm_planner_ros.qos import MAP_QOS, PLAN_QOS, POSE_QOS
 
 NODE_NAME = "planner_node"
@@ -156,9 +157,9 @@ class PlannerNode(Node):
         try:
             planner = LearnedPlanner.from_model_dir(settings.model_path, settings.planner)
         except ModelLoadError as exc:
-            raise StartupError(f"cannot load the model from '{settings.model_path}': {exc}. "
-                               "Set the model_path parameter to a model directory (holding "
-                               "model.pt), or rebuild to install the shipped model.") from exc
+            hint = model_load_hint(str(self.get_parameter("model_path").value),
+                                   settings.model_path)
+            raise StartupError(f"cannot load the model: {exc}. {hint}") from exc
         self.get_logger().info(f"loaded model {settings.model_path}")
         self._warm_up(planner)
         return planner
