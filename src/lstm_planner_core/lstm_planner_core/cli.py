@@ -41,6 +41,9 @@ def build_parser() -> argparse.ArgumentParser:
                 continue
             raise
         module.register(subparsers)
+    # One help style for every sub-command: defaults said once, never "(default: None)".
+    from lstm_planner_core.cli_help import apply_help_formatter
+    apply_help_formatter(parser)
     return parser
 
 

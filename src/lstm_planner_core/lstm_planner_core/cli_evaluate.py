@@ -7,13 +7,16 @@
     unseen   Fig. 7: Table 3's protocol on new random maps (unseen.csv, unseen_examples.png);
              --preset varied for the varied generator, --sampling anywhere for free start and
              goal anywhere (unseen_anywhere.csv ...); per-map minimum, median and mean
-    lengths  recalled path length vs the expert's and vs the shortest path (lengths.json)
-    latency  single-query and batched recall time (latency.json)
+    lengths  recalled path length vs the expert's and vs the shortest path (printed)
+    latency  single-query and batched recall time (printed)
+
+Every protocol writes into --out (default: runs/eval/<protocol>/) and says so when done: the
+files named above and summary.json, which holds each protocol's figures under its name (run
+several protocols with one --out to collect them in one file).
 
 Recall stops at the first node within the goal threshold; that node is replaced by the goal
 (as the planner does: kept, it can lie just past the goal, and the path ends with a step
-back), or kept with --keep-final-node. Every result is also written as JSON (``summary.json``)
-next to the CSV / PNG files in --out.
+back), or kept with --keep-final-node.
 """
 
 from __future__ import annotations
@@ -43,7 +46,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         if data:
             p.add_argument("--data", required=True, type=Path, metavar="DIR",
                            help="the dataset the model was trained on (its maps)")
-        p.add_argument("--out", type=Path, metavar="DIR", help="write CSV/PNG/JSON here")
+        p.add_argument("--out", type=Path, metavar="DIR",
+                       help="write CSV/PNG/summary.json here (default: runs/eval/<protocol>/)")
         p.add_argument("--seed", type=int, default=0, help="seeds the random queries")
         p.add_argument("--goal-threshold", type=float, help="recall stop distance "
                        "(network units; default: the model's training setting)")
@@ -175,7 +179,8 @@ def _report_runs(args: argparse.Namespace, name: str, runs: list[Any],
                          "attempts": args.attempts, **(extra or {}), **asdict(spread),
                          "worst_success_rate": spread.min_success_rate,
                          "maps": [asdict(r) for r in rows]})
-    print(f"wrote {out / f'{name}.csv'}, {out / f'{name}_examples.png'}")
+    print(f"wrote {out / f'{name}.csv'}, {out / f'{name}_examples.png'}, "
+          f"{out / 'summary.json'}")
     return 0
 
 
@@ -238,7 +243,7 @@ def run_perturb(args: argparse.Namespace) -> int:
     _summary(out, "perturb", {"model": str(args.model), "map_index": args.map_index,
                               "attempts": args.attempts,
                               "rows": [asdict(r) for r in rows]})
-    print(f"wrote {out / 'perturb.csv'}, {out / 'perturb.png'}")
+    print(f"wrote {out / 'perturb.csv'}, {out / 'perturb.png'}, {out / 'summary.json'}")
     return 0
 
 
@@ -252,6 +257,7 @@ def run_lengths(args: argparse.Namespace) -> int:
           f"({res.shortest_queries} shortest paths){'; ' + res.note if res.note else ''}")
     out = _out(args, "lengths")
     _summary(out, "lengths", {"model": str(args.model), **asdict(res)})
+    print(f"wrote {out / 'summary.json'}")
     return 0
 
 
@@ -269,4 +275,5 @@ def run_latency(args: argparse.Namespace) -> int:
           f"{res.batch_us_per_query:.1f} us/query")
     out = _out(args, "latency")
     _summary(out, "latency", {"model": str(args.model), **asdict(res)})
+    print(f"wrote {out / 'summary.json'}")
     return 0
