@@ -12,7 +12,7 @@ help:
 	@echo "make demo      plan a path with the shipped model on a built-in map (sets up first)"
 	@echo "make test      run the test suite (sets up first); make test-all adds slow tests"
 	@echo "make setup     create .venv with every dependency and colcon-build into install/"
-	@echo "make bench     run the benchmark scripts"
+	@echo "make bench     run every benchmark script (figures printed; not tests)"
 
 # The venv is rebuilt only when requirements.txt changes.
 $(STAMP): requirements.txt
@@ -36,11 +36,17 @@ demo: setup
 test: setup
 	$(RUN) python -m pytest test -q
 
+# test-all adds the tests marked slow (the copied-workspace build, longer trainings).
 test-all: setup
 	$(RUN) python -m pytest test -q -m "slow or not slow"
 
+# Every benchmark script, one after another (each prints its figures; none is a test).
+BENCH_OUT ?= benchmark
 bench: setup
 	$(RUN) python scripts/bench_dataset.py
+	$(RUN) python scripts/teacher_consistency.py
+	$(RUN) lstm-planner benchmark --out-dir $(BENCH_OUT)
+	$(RUN) python scripts/bench_ros_latency.py --json $(BENCH_OUT)/ros_latency.json
 
 clean:
 	rm -rf build install log

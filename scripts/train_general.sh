@@ -33,17 +33,40 @@
 #   FINETUNES [models/configs/general_finetune.yaml, then general_finetune_paper.yaml:3, then
 #            general_finetune_cell.yaml:3; empty: no fine-tuning]: space-separated RECIPE[:N]
 #            stages; N: the paper maps' pairs count N times in that stage's data [1]
-#   CAE_IMAGES, CAE_EPOCHS, LSTM_EPOCHS [the recipe's]   (smoke tests: make them tiny)
+#   CAE_IMAGES, CAE_EPOCHS [the recipe's]; LSTM_EPOCHS [the recipes']: given, it sets the
+#            epochs of the LSTM stage and of every fine-tune stage
 #   EVAL_MAPS [20] EVAL_PAIRS [500] TABLE3_PAIRS [10000] PERTURB_MAPS [20] PERTURB_PAIRS [500]
 #   ATTEMPTS [8: every evaluation also with up to 8 symmetric recalls per query, as the
 #            planner makes them; 1: only the paper's single recall]
-#   WORK [runs/general] DATA [data/general] OUT_MODEL [models/general] BASELINE [models/paper]
+#   WORK [runs/general] DATA [data/general] BASELINE [models/paper]
+#   OUT_MODEL [$WORK/model; with SHIP=1: models/general, the shipped model]
+#   SHIP [0]: 1 writes the result over the shipped models/general (its metrics.json decides
+#            which model is the default), refused with QUICK=1
+#   QUICK [0]: 1 is a smoke run of the whole pipeline in a few minutes (tiny maps, pairs,
+#            epochs and evaluations; WORK runs/general_quick, DATA data/general_quick); any
+#            setting above still overrides it
+#
+#   QUICK=1 scripts/train_general.sh     # smoke run, model in runs/general_quick/model
+#   SHIP=1 scripts/train_general.sh      # the real run, shipped to models/general
 # The pipeline runs the sources (src/), so no `make build` is needed first; the ROS node sees
-# the new model after `make build` installs models/ into share/.
+# a shipped model after `make build` installs src/lstm_planner_models into share/.
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$root"
 
+QUICK="${QUICK:-0}" SHIP="${SHIP:-0}"
+if [ "$QUICK" = 1 ]; then
+  # Smoke-run sizes; each is only a default, so an explicit setting still wins.
+  MAPS="${MAPS:-4}" PAIRS="${PAIRS:-10}" PAPER_MAP_PAIRS="${PAPER_MAP_PAIRS:-8}"
+  CAE_IMAGES="${CAE_IMAGES:-64}" CAE_EPOCHS="${CAE_EPOCHS:-1}" LSTM_EPOCHS="${LSTM_EPOCHS:-1}"
+  EVAL_MAPS="${EVAL_MAPS:-2}" EVAL_PAIRS="${EVAL_PAIRS:-10}" TABLE3_PAIRS="${TABLE3_PAIRS:-10}"
+  PERTURB_MAPS="${PERTURB_MAPS:-2}" PERTURB_PAIRS="${PERTURB_PAIRS:-10}"
+  ATTEMPTS="${ATTEMPTS:-1}" WORK="${WORK:-runs/general_quick}" DATA="${DATA:-data/general_quick}"
+  if [ "$SHIP" = 1 ]; then
+    echo "train_general.sh: QUICK=1 makes a smoke model; it is never shipped (drop SHIP=1)" >&2
+    exit 2
+  fi
+fi
 MAPS="${MAPS:-1000}" PAIRS="${PAIRS:-100}" NODES="${NODES:-32}" MAP_SEED="${MAP_SEED:-100000}"
 FILTER="${FILTER:-resample}" SAMPLING="${SAMPLING:-mixed}"
 PAPER_MAP_PAIRS="${PAPER_MAP_PAIRS:-2000}"
@@ -58,7 +81,9 @@ EVAL_MAPS="${EVAL_MAPS:-20}" EVAL_PAIRS="${EVAL_PAIRS:-500}" TABLE3_PAIRS="${TAB
 PERTURB_MAPS="${PERTURB_MAPS:-20}" PERTURB_PAIRS="${PERTURB_PAIRS:-500}"
 ATTEMPTS="${ATTEMPTS:-8}"
 WORK="${WORK:-runs/general}" DATA="${DATA:-data/general}"
-OUT_MODEL="${OUT_MODEL:-models/general}" BASELINE="${BASELINE:-models/paper}"
+BASELINE="${BASELINE:-models/paper}"
+if [ "$SHIP" = 1 ]; then OUT_MODEL="${OUT_MODEL:-models/general}"; fi
+OUT_MODEL="${OUT_MODEL:-$WORK/model}"
 
 done_dir="$WORK/.done"
 mkdir -p "$done_dir"
@@ -106,7 +131,7 @@ finetune_lstm() {  # finetune_lstm RECIPE PAPER_REPEATS FROM_RUN OUT_RUN
   fi
   # shellcheck disable=SC2046
   lp train lstm --config "$1" --data "${data[@]}" --init "$3/model.pt" --out "$4" \
-    --threads "$THREADS" --no-progress $(resume "$4")
+    --threads "$THREADS" --no-progress $(opt --epochs "$LSTM_EPOCHS") $(resume "$4")
 }
 
 evaluate() {  # evaluate MODEL OUT_ROOT: one recall per query, then ATTEMPTS (-> *_attempts)
@@ -134,7 +159,9 @@ command="MAPS=$MAPS PAIRS=$PAIRS SAMPLING=$SAMPLING NODES=$NODES FILTER=$FILTER"
 command+=" PAPER_MAP_PAIRS=$PAPER_MAP_PAIRS"
 command+=" MAP_SEED=$MAP_SEED${CAE_IMAGES:+ CAE_IMAGES=$CAE_IMAGES}"
 command+="${CAE_EPOCHS:+ CAE_EPOCHS=$CAE_EPOCHS}${LSTM_EPOCHS:+ LSTM_EPOCHS=$LSTM_EPOCHS}"
-command+=" FINETUNES=\"$FINETUNES\" scripts/train_general.sh"
+command+=" FINETUNES=\"$FINETUNES\""
+if [ "$SHIP" = 1 ]; then command+=" SHIP=1"; fi
+command+=" scripts/train_general.sh"
 
 ship() {
   mkdir -p "$OUT_MODEL"
@@ -196,4 +223,8 @@ else
     | tee -a "$log"
 fi
 ship 2>&1 | tee -a "$log"
-echo "== done: $OUT_MODEL (commit it with its card)" | tee -a "$log"
+if [ "$SHIP" = 1 ]; then
+  echo "== done: $OUT_MODEL (commit it with its card; make build installs it)" | tee -a "$log"
+else
+  echo "== done: $OUT_MODEL (SHIP=1 writes models/general instead)" | tee -a "$log"
+fi
