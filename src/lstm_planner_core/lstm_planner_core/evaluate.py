@@ -471,11 +471,13 @@ def format_table(rows: Sequence[MapEvaluation]) -> str:
 
 def plot_examples(runs: Sequence[MapRun], maps: Sequence[OccupancyMap], path: str | Path,
                   examples: int = 8, blocking: BlockingConfig = BlockingConfig()) -> Path:
-    """Fig. 6-like PNG: each map with some recalled paths (green free, red colliding)."""
+    """Fig. 6-like PNG: each map with some recalled paths (green free, red colliding), a
+    legend saying so, and each panel titled with the map and its network-only success."""
     plt = pyplot()
+    from matplotlib.lines import Line2D
     cols = min(5, len(runs))
     rows = int(np.ceil(len(runs) / max(cols, 1)))
-    fig, axes = plt.subplots(rows, cols, figsize=(3.2 * cols, 3.3 * rows), squeeze=False)
+    fig, axes = plt.subplots(rows, cols, figsize=(3.2 * cols, 3.4 * rows + 0.9), squeeze=False)
     for ax in axes.ravel():
         ax.set_axis_off()
     for i, (run, occ) in enumerate(zip(runs, maps)):
@@ -488,24 +490,37 @@ def plot_examples(runs: Sequence[MapRun], maps: Sequence[OccupancyMap], path: st
                     lw=1.2)
             ax.plot(p[0, 0], p[0, 1], "D", ms=4, color="tab:blue")
             ax.plot(p[-1, 0], p[-1, 1], "*", ms=7, color="tab:orange")
-        ax.set_title(f"{run.evaluation.name}: {100 * run.evaluation.success_rate:.2f}%",
-                     fontsize=9)
+        ax.set_title(f"{run.evaluation.name}: {100 * run.evaluation.success_rate:.2f}% free\n"
+                     f"({run.evaluation.queries} queries)", fontsize=8)
         ax.set_xlim(x0, x1)
         ax.set_ylim(y0, y1)
-    fig.tight_layout()
+    handles = [Line2D([], [], color="tab:green", lw=1.5, label="recalled path, collision-free"),
+               Line2D([], [], color="tab:red", lw=1.5, label="recalled path, collides"),
+               Line2D([], [], ls="", marker="D", ms=5, color="tab:blue", label="start"),
+               Line2D([], [], ls="", marker="*", ms=8, color="tab:orange", label="goal")]
+    fig.legend(handles=handles, loc="lower center", ncol=4, fontsize=8, frameon=False)
+    fig.suptitle(f"Network-only recall, first {examples} queries of each map "
+                 "(black: obstacles)", fontsize=10)
+    fig.tight_layout(rect=(0.0, 0.05, 1.0, 0.97))
     return save_figure(fig, path)
 
 
 def plot_perturb(rows: Sequence[PerturbRow], path: str | Path) -> Path:
-    """Fig. 8-like PNG: collision rate vs the largest obstacle shift."""
+    """Fig. 8-like PNG: collision rate vs the largest obstacle shift (mean over the perturbed
+    maps, bars one standard deviation, clipped at 0%: a rate cannot be negative)."""
     plt = pyplot()
     d = [r.max_shift_m for r in rows]
-    rate = [100 * r.collision_rate for r in rows]
-    std = [100 * r.collision_rate_std for r in rows]
-    fig, ax = plt.subplots(figsize=(5, 3.6))
-    ax.errorbar(d, rate, yerr=std, marker="o", capsize=3)
+    rate = np.array([100 * r.collision_rate for r in rows])
+    std = np.array([100 * r.collision_rate_std for r in rows])
+    low = np.minimum(std, rate)  # the bar stops at 0%
+    fig, ax = plt.subplots(figsize=(5.5, 3.8))
+    ax.errorbar(d, rate, yerr=np.vstack([low, std]), marker="o", capsize=3,
+                label="collision rate (bars: 1 std over the perturbed maps)")
+    ax.set_ylim(bottom=0.0, top=max(5.0, float(np.max(rate + std, initial=0.0)) * 1.15))
     ax.set_xlabel("largest obstacle shift d [m]")
-    ax.set_ylabel("collision rate [%]")
+    ax.set_ylabel("queries whose recalled path collides [%]")
+    ax.set_title("Obstacles moved by up to +-d (paper Fig. 8)", fontsize=10)
+    ax.legend(fontsize=8, loc="upper left")
     ax.grid(alpha=0.3)
     fig.tight_layout()
     return save_figure(fig, path)

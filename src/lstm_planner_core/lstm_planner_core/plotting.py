@@ -47,3 +47,67 @@ def save_figure(fig: Any, path: str | Path, dpi: int = 110, **savefig_kwargs: An
     finally:
         plt.close(fig)
     return out
+
+
+def benchmark_figure(names: list[str], latencies_ms: list[list[float]],
+                     success_pct: list[float], length_ratios: list[list[float]], title: str,
+                     length_target: float | None = None) -> Any:
+    """The benchmark's three panels, one row of methods each, readable without the code.
+
+    Methods run down the y axis (horizontal boxes and bars, so long names never overlap);
+    latency on a log axis; every reference line is in the legend.
+
+    Args:
+        names: method names, top to bottom.
+        latencies_ms: per method, its single-query latencies (milliseconds).
+        success_pct: per method, success on solvable queries (percent).
+        length_ratios: per method, path length / shortest path of its solved queries.
+        title: the figure's title (maps, queries, model).
+        length_target: drawn as a labelled dashed line on the length panel when given.
+
+    Returns:
+        the matplotlib Figure (save it with :func:`save_figure`).
+    """
+    plt = pyplot()
+    count = len(names)
+    rows = list(range(count, 0, -1))  # first method on top
+    fig, axes = plt.subplots(1, 3, figsize=(15, 1.6 + 0.62 * max(count, 3)), sharey=True)
+
+    def boxes(ax: Any, data: list[list[float]]) -> None:
+        # A method with one distinct value (or none) still gets a visible mark.
+        clean = [[v for v in d if np.isfinite(v)] or [np.nan] for d in data]
+        ax.boxplot(clean, positions=rows, vert=False, widths=0.55, showfliers=False,
+                   medianprops={"color": "black", "lw": 1.6})
+
+    boxes(axes[0], latencies_ms)
+    axes[0].set_xscale("log")
+    axes[0].set_xlabel("single-query latency [ms] (log scale; box: quartiles, whiskers: "
+                       "1.5 IQR)", fontsize=8)
+    axes[0].set_title("latency (lower is better)", fontsize=10)
+    axes[1].barh(rows, success_pct, height=0.55, color="tab:green")
+    for y, value in zip(rows, success_pct):
+        axes[1].text(min(value, 100.0) - 1.0, y, f"{value:.1f}%", va="center", ha="right",
+                     fontsize=8, color="white")
+    axes[1].set_xlim(0, 100)
+    axes[1].set_xlabel("success on solvable queries [%] (exact check)", fontsize=8)
+    axes[1].set_title("success (higher is better)", fontsize=10)
+    boxes(axes[2], length_ratios)
+    axes[2].axvline(1.0, color="grey", lw=1, label="shortest path (1.0)")
+    if length_target is not None:
+        axes[2].axvline(length_target, color="red", ls="--", lw=1,
+                        label=f"target: median <= {length_target:g}x shortest")
+    axes[2].set_xlabel("path length / shortest path", fontsize=8)
+    axes[2].set_title("path length (lower is better)", fontsize=10)
+    axes[2].legend(fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.2), ncol=2,
+                   frameon=False)
+    axes[0].set_yticks(rows)
+    axes[0].set_yticklabels(names, fontsize=9)
+    axes[0].set_ylim(0.4, count + 0.6)
+    for ax in axes:
+        ax.grid(alpha=0.3, axis="x")
+    fig.suptitle(title, fontsize=11)
+    fig.tight_layout()
+    return fig
+
+
+__all__ = ["pyplot", "draw_occupancy", "save_figure", "benchmark_figure"]

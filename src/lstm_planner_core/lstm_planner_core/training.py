@@ -587,17 +587,24 @@ def train_cae(config: CAETrainConfig, out_dir: str | Path, resume: str | Path | 
 
 
 def _write_reconstructions(model: CAE, images: np.ndarray, path: Path) -> None:
-    """Fig. 5-like PNG: held-out images (top) and their reconstructions (bottom)."""
+    """Fig. 5-like PNG: held-out images (top row) and their reconstructions (bottom row),
+    each row labelled, obstacles dark."""
     plt = pyplot()
     with torch.no_grad():
         recon = model(torch.from_numpy(images)).numpy()
-    fig, axes = plt.subplots(2, images.shape[0], figsize=(2.4 * images.shape[0], 5),
+    fig, axes = plt.subplots(2, images.shape[0], figsize=(2.4 * images.shape[0] + 0.6, 5.4),
                              squeeze=False)
     for i in range(images.shape[0]):
         for row, img in enumerate((images[i], recon[i])):
-            axes[row][i].imshow(img, origin="lower", cmap="gray_r", vmin=0, vmax=1)
-            axes[row][i].set_axis_off()
-    fig.tight_layout()
+            ax = axes[row][i]
+            ax.imshow(img, origin="lower", cmap="gray_r", vmin=0, vmax=1)
+            ax.set_xticks([])
+            ax.set_yticks([])
+    axes[0][0].set_ylabel("map image (input)", fontsize=9)
+    axes[1][0].set_ylabel("CAE reconstruction", fontsize=9)
+    fig.suptitle("CAE: held-out map images and their reconstructions from the 108-number code",
+                 fontsize=10)
+    fig.tight_layout(rect=(0.0, 0.0, 1.0, 0.95))
     save_figure(fig, path, dpi=100)
 
 
