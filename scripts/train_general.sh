@@ -161,6 +161,7 @@ command+=" MAP_SEED=$MAP_SEED${CAE_IMAGES:+ CAE_IMAGES=$CAE_IMAGES}"
 command+="${CAE_EPOCHS:+ CAE_EPOCHS=$CAE_EPOCHS}${LSTM_EPOCHS:+ LSTM_EPOCHS=$LSTM_EPOCHS}"
 command+=" FINETUNES=\"$FINETUNES\""
 if [ "$SHIP" = 1 ]; then command+=" SHIP=1"; fi
+if [ "$QUICK" = 1 ]; then command="QUICK=1 $command"; fi
 command+=" scripts/train_general.sh"
 
 ship() {

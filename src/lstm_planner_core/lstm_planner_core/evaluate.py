@@ -477,11 +477,14 @@ def plot_examples(runs: Sequence[MapRun], maps: Sequence[OccupancyMap], path: st
     from matplotlib.lines import Line2D
     cols = min(5, len(runs))
     rows = int(np.ceil(len(runs) / max(cols, 1)))
-    fig, axes = plt.subplots(rows, cols, figsize=(3.2 * cols, 3.4 * rows + 0.9), squeeze=False)
+    fig, axes = plt.subplots(rows, cols, figsize=(3.2 * cols, 3.9 * rows + 0.9), squeeze=False)
     for ax in axes.ravel():
         ax.set_axis_off()
     for i, (run, occ) in enumerate(zip(runs, maps)):
         ax = axes[i // cols][i % cols]
+        ax.set_axis_on()  # a frame marks the map's edge; ticks would only crowd the panels
+        ax.set_xticks([])
+        ax.set_yticks([])
         x0, x1, y0, y1 = occ.extent_m
         draw_occupancy(ax, occ, occ.blocked(blocking))
         for q in range(min(examples, len(run.paths))):
