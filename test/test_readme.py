@@ -86,7 +86,7 @@ def test_readme_quick_tour_runs_as_written(tmp_path):
     assert res.returncode == 0, f"stdout:\n{res.stdout[-4000:]}\nstderr:\n{res.stderr[-4000:]}"
     plan = json.loads(next(line for line in res.stdout.splitlines() if line.startswith("{")))
     assert plan["status"] == "SUCCESS" and plan["path"][0] == [-0.75, 0.75]
-    for produced in ("out/tour/plan.png", "maps/tour/sheet.png", "data/tour/manifest.json",
+    for produced in ("out/tour/plan.png", "out/tour/demo/plan.png", "maps/tour/sheet.png", "data/tour/manifest.json",
                      "runs/tour/cae/model.pt", "runs/tour/lstm/model.pt",
                      "runs/tour/eval/table3.csv", "runs/tour/eval_paper/table3.csv",
                      "benchmark/tour/benchmark.md", "benchmark/tour/benchmark.png",
@@ -94,6 +94,9 @@ def test_readme_quick_tour_runs_as_written(tmp_path):
         assert (clone / produced).is_file(), produced
     assert json.loads((clone / "data/tour_ros/manifest.json").read_text())["complete"] is True
     assert "done: 2 maps" in res.stdout  # dataset_client's last line
+    # demo planned with the installed shipped model on the installed shipped map.
+    assert re.search(r"map: \S*share/lstm_planner_models/paper/maps/map_00\.yaml", res.stdout)
+    assert re.search(r"shipped model \S*share/lstm_planner_models/general", res.stdout)
     # The paper model on its own maps, network only: the tour's 100 pairs a map all but solve.
     summary = json.loads((clone / "runs/tour/eval_paper/summary.json").read_text())
     assert summary["table3"]["mean_success_rate"] > 0.95
