@@ -86,7 +86,8 @@ def test_readme_quick_tour_runs_as_written(tmp_path):
     assert res.returncode == 0, f"stdout:\n{res.stdout[-4000:]}\nstderr:\n{res.stderr[-4000:]}"
     plan = json.loads(next(line for line in res.stdout.splitlines() if line.startswith("{")))
     assert plan["status"] == "SUCCESS" and plan["path"][0] == [-0.75, 0.75]
-    for produced in ("out/tour/plan.png", "out/tour/demo/plan.png", "maps/tour/sheet.png", "data/tour/manifest.json",
+    for produced in ("out/tour/plan.png", "out/tour/demo/plan.png", "maps/tour/sheet.png",
+                     "data/tour/manifest.json",
                      "runs/tour/cae/model.pt", "runs/tour/lstm/model.pt",
                      "runs/tour/eval/table3.csv", "runs/tour/eval_paper/table3.csv",
                      "benchmark/tour/benchmark.md", "benchmark/tour/benchmark.png",
