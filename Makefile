@@ -36,7 +36,7 @@ demo: setup
 test: setup
 	$(RUN) python -m pytest test -q
 
-# test-all adds the tests marked slow (the copied-workspace build, longer trainings).
+# test-all adds the tests marked slow (the copied-workspace build, the training quick mode).
 test-all: setup
 	$(RUN) python -m pytest test -q -m "slow or not slow"
 
