@@ -81,6 +81,12 @@ def benchmark_figure(names: list[str], latencies_ms: list[list[float]],
 
     boxes(axes[0], latencies_ms)
     axes[0].set_xscale("log")
+    for y, data in zip(rows, latencies_ms):
+        finite = [v for v in data if np.isfinite(v)]
+        if finite:
+            median = float(np.median(finite))
+            axes[0].text(median, y + 0.3, f"median {median:.2f} ms", ha="center", va="bottom",
+                         fontsize=7)
     axes[0].set_xlabel("single-query latency [ms] (log scale; box: quartiles, whiskers: "
                        "1.5 IQR)", fontsize=8)
     axes[0].set_title("latency (lower is better)", fontsize=10)
@@ -110,4 +116,20 @@ def benchmark_figure(names: list[str], latencies_ms: list[list[float]],
     return fig
 
 
-__all__ = ["pyplot", "draw_occupancy", "save_figure", "benchmark_figure"]
+def save_benchmark_png(report: Any, path: str | Path, length_target: float = 1.05) -> Path:
+    """:func:`benchmark_figure` of a ``benchmark.BenchmarkReport`` (read by attribute: ``stats``
+    per method with ``success_rate_solvable``; ``runs`` per method with ``time_s``, ``solved``,
+    ``length_m``, ``shortest_m``; ``map_names``, ``config.queries_per_map``, ``model``),
+    saved to ``path``."""
+    names = list(report.stats)
+    latencies = [[r.time_s * 1e3 for r in report.runs[n]] for n in names]
+    success = [100.0 * report.stats[n].success_rate_solvable for n in names]
+    ratios = [[r.length_m / r.shortest_m for r in report.runs[n]
+               if r.solved and np.isfinite(r.shortest_m) and r.shortest_m > 0] for n in names]
+    title = (f"lstm-planner benchmark: {len(report.map_names)} maps x "
+             f"{report.config.queries_per_map} queries, model {report.model}")
+    fig = benchmark_figure(names, latencies, success, ratios, title, length_target)
+    return save_figure(fig, path)
+
+
+__all__ = ["pyplot", "draw_occupancy", "save_figure", "benchmark_figure", "save_benchmark_png"]
