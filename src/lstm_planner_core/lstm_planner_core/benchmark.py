@@ -41,7 +41,6 @@ from lstm_planner_core.environments import GOAL_REGION, START_REGION, Box
 from lstm_planner_core.expert import ExpertConfig, ExpertPlanner, Teacher
 from lstm_planner_core.occupancy_map import OccupancyMap
 from lstm_planner_core.planner import LearnedPlanner
-from lstm_planner_core.plotting import pyplot, save_figure
 
 NETWORK_ONLY = "learned (network only)"
 GUARANTEE = "learned (guarantee)"
@@ -322,32 +321,9 @@ def markdown_table(report: BenchmarkReport) -> str:
 
 
 def save_png(report: BenchmarkReport, path: str | Path) -> None:
-    """Latency, success and path-length ratio per method, side by side."""
-    plt = pyplot()
-    names = list(report.stats)
-    labels = [n.replace(" (", "\n(").replace(" + ", "\n+ ") for n in names]
-    fig, axes = plt.subplots(1, 3, figsize=(15, 4.5))
-    lat = [[r.time_s * 1e3 for r in report.runs[n]] for n in names]
-    axes[0].boxplot(lat, showfliers=False)
-    axes[0].set_yscale("log")
-    axes[0].set_ylabel("single-query latency [ms]")
-    axes[1].bar(range(1, len(names) + 1),
-                [100 * report.stats[n].success_rate_solvable for n in names], color="tab:green")
-    axes[1].set_ylabel("success on solvable queries [%]")
-    axes[1].set_ylim(0, 105)
-    ratios = [[r.length_m / r.shortest_m for r in report.runs[n]
-               if r.solved and math.isfinite(r.shortest_m)] or [math.nan] for n in names]
-    axes[2].boxplot(ratios, showfliers=False)
-    axes[2].axhline(1.05, color="red", ls="--", lw=1)
-    axes[2].set_ylabel("path length / shortest")
-    for ax in axes:
-        ax.set_xticks(range(1, len(names) + 1))
-        ax.set_xticklabels(labels, fontsize=7)
-        ax.grid(alpha=0.3)
-    fig.suptitle(f"lstm-planner benchmark: {len(report.map_names)} maps x "
-                 f"{report.config.queries_per_map} queries", fontsize=10)
-    fig.tight_layout()
-    save_figure(fig, path)
+    """Latency, success and path-length ratio per method (one labelled row per method)."""
+    from lstm_planner_core.plotting import save_benchmark_png
+    save_benchmark_png(report, path)
 
 
 def write_ompl_log(report: BenchmarkReport, path: str | Path) -> None:
