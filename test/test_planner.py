@@ -550,6 +550,9 @@ def test_the_final_check_rejects_what_an_earlier_stage_got_wrong(monkeypatch) ->
     def straight(self, start_cell, goal_cell, time_limit_s):
         return SearchResult(SearchStatus.FOUND, np.stack([start_cell, goal_cell]), 1)
     monkeypatch.setattr(GridSearch, "plan", straight)
-    result = LearnedPlanner(StraightLine(), replace(FAST, network_mode="off")).plan(
-        occ, START, GOAL)
-    assert result.status == PlanStatus.NO_VALID_PATH and "final" in result.message
+    monkeypatch.setattr(GridSearch, "plan_many", lambda self, a, b, t: [
+        straight(self, p, q, t) for p, q in zip(a, b)])
+    planner = LearnedPlanner(StraightLine(), replace(FAST, network_mode="off"))
+    for result in [planner.plan(occ, START, GOAL),
+                   *planner.plan_batch(occ, np.array([START, START]), np.array([GOAL, GOAL]))]:
+        assert result.status == PlanStatus.NO_VALID_PATH and "final" in result.message

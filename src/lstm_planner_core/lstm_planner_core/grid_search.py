@@ -165,6 +165,47 @@ class GridSearch:
             raise MemoryError("the grid search ran out of memory")
         return SearchResult(SearchStatus.NO_PATH, _empty(), expanded)
 
+    def plan_many(self, starts_cell: np.ndarray, goals_cell: np.ndarray,
+                  time_limit_s: float) -> list[SearchResult]:
+        """:meth:`plan` of every query ``[N, 2] -> [N, 2]`` (each with its own time limit), in
+        one call of the C kernel: the same results as one by one."""
+        a = np.ascontiguousarray(starts_cell, dtype=np.float64).reshape(-1, 2)
+        b = np.ascontiguousarray(goals_cell, dtype=np.float64).reshape(-1, 2)
+        n = a.shape[0]
+        if self._handle is None or n == 0:
+            return [self.plan(p, q, time_limit_s) for p, q in zip(a, b)]
+        ia, ib = np.floor(a).astype(np.intp), np.floor(b).astype(np.intp)
+        la = self._labels[ia[:, 1], ia[:, 0]]
+        lb = self._labels[ib[:, 1], ib[:, 0]]
+        rows = np.flatnonzero((la != 0) & (la == lb))
+        results = [SearchResult(SearchStatus.NO_PATH, _empty(), 0)] * n
+        if rows.size == 0:
+            return results
+        sa, sb = np.ascontiguousarray(a[rows]), np.ascontiguousarray(b[rows])
+        counts = np.empty(rows.size, dtype=np.int64)
+        expanded = np.empty(rows.size, dtype=np.int64)
+        lib = self._lib
+        with self._lock:
+            total = lib.lp_search_plan_many(self._handle, rows.size, sa.ctypes.data,
+                                            sb.ctypes.data, time_limit_s, int(self.method),
+                                            counts.ctypes.data, expanded.ctypes.data)
+            if total == _ERROR:
+                raise MemoryError("the grid search ran out of memory")
+            points = np.zeros((0, 2))
+            if total > 0:
+                ptr = ctypes.cast(lib.lp_search_batch_points(self._handle),
+                                  ctypes.POINTER(ctypes.c_double))
+                points = np.ctypeslib.as_array(ptr, shape=(total, 2)).copy()
+        offset = 0
+        for i, m, e in zip(rows.tolist(), counts.tolist(), expanded.tolist()):
+            if m > 0:
+                results[i] = SearchResult(SearchStatus.FOUND, points[offset:offset + m], e)
+                offset += m
+            else:
+                status = SearchStatus.TIMEOUT if m == _TIMEOUT else SearchStatus.NO_PATH
+                results[i] = SearchResult(status, _empty(), e)
+        return results
+
     def pull(self, points_cell: np.ndarray) -> np.ndarray:
         """Indices of the points kept by string pulling of a free polyline ``[T, 2]``."""
         pts = np.ascontiguousarray(points_cell, dtype=np.float64).reshape(-1, 2)

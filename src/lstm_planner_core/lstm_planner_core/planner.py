@@ -47,7 +47,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from lstm_planner_core.grid_search import SearchStatus
+from lstm_planner_core.grid_search import SearchResult, SearchStatus
 from lstm_planner_core.map_context import MapCache, MapContext, map_digest, query_seed
 from lstm_planner_core.network_policy import NetworkPolicy, decide, length_m
 from lstm_planner_core.occupancy_map import OccupancyMap
@@ -232,6 +232,16 @@ class LearnedPlanner:
         use_network = not repair or (bool(todo) and self._policy(context).use_network)
         proposals = (self._propose(context, {i: (queries[i].start_m, queries[i].goal_m)
                                              for i in todo}) if use_network else {})
+        # The network's free paths, pulled; the queries they do not answer go to the search,
+        # all in one call of its kernel.
+        network = {i: self._pulled(context, p.path_m) for i, p in proposals.items()
+                   if repair and not p.collides}
+        searched = [i for i in todo if repair and not self._certified(
+            network.get(i), queries[i].start_m, queries[i].goal_m)]
+        found = dict(zip(searched, context.search.plan_many(
+            context.to_cell(np.array([queries[i].start_m for i in searched]).reshape(-1, 2)),
+            context.to_cell(np.array([queries[i].goal_m for i in searched]).reshape(-1, 2)),
+            self.config.repair_time_budget_s)))
         shared_s = (time.perf_counter() - t0) / n
         out: list[PlanResult] = []
         for i, query in enumerate(queries):
@@ -243,9 +253,36 @@ class LearnedPlanner:
                 continue
             t_query = time.perf_counter()
             result = self._finish(context, query.start_m, query.goal_m, proposals.get(i),
-                                  repair)
+                                  repair, network.get(i), found.get(i), check=False)
             out.append(_with_time(result, shared_s + time.perf_counter() - t_query))
-        return out
+        return self._checked_many(context, out, todo)
+
+    def _checked_many(self, context: MapContext, results: list[PlanResult],
+                      rows: list[int]) -> list[PlanResult]:
+        """The final check of the SUCCESS paths among ``results[rows]``, all at once (see
+        :meth:`_checked`); a path that fails it becomes NO_VALID_PATH."""
+        rows = [i for i in rows if results[i].ok]
+        finite = [i for i in rows if results[i].path_m.shape[0] >= 2
+                  and bool(np.isfinite(results[i].path_m).all())]
+        verdicts = context.segments_blocked_many([results[i].path_m for i in finite])
+        bad = set(rows) - set(finite)
+        bad.update(i for i, hit in zip(finite, verdicts) if hit.any())
+        for i in sorted(bad):
+            source = results[i].source
+            name = source.value if source is not None else "proposed"
+            LOG.error("a %s path failed the final check; rejected", name)
+            results[i] = replace(PlanResult(
+                PlanStatus.NO_VALID_PATH,
+                message=f"the {name} path failed the final collision check"),
+                planning_time_s=results[i].planning_time_s)
+        return results
+
+    def _certified(self, network: np.ndarray | None, start_m: np.ndarray,
+                   goal_m: np.ndarray) -> bool:
+        """Whether a free network path is within the slack of the straight distance (then no
+        search is needed to know it is near-optimal)."""
+        return network is not None and length_m(network) <= (
+            1.0 + self.config.network_length_slack) * float(np.linalg.norm(goal_m - start_m))
 
     def _propose(self, context: MapContext, ends: dict[int, tuple[np.ndarray, np.ndarray]],
                  attempts: int | None = None) -> dict[int, _Proposal]:
@@ -365,10 +402,14 @@ class LearnedPlanner:
         return _Query(points[0], points[1])
 
     def _finish(self, context: MapContext, start_m: np.ndarray, goal_m: np.ndarray,
-                proposal: _Proposal | None, repair: bool) -> PlanResult:
+                proposal: _Proposal | None, repair: bool, network: np.ndarray | None = None,
+                found: SearchResult | None = None, check: bool = True) -> PlanResult:
         """The answer of one query given its network proposal (None: the network was not
-        asked): the network's path where it is free and near-optimal, else the search's."""
-        network: np.ndarray | None = None
+        asked): the network's path where it is free and near-optimal, else the search's.
+        ``network`` (the proposal's free path, pulled) and ``found`` (the search's result)
+        are computed here unless given. With ``check`` off, a SUCCESS path is returned before
+        the final check (the caller checks a batch's paths at once)."""
+        checked = self._checked if check else _unchecked
         if proposal is not None:
             if not repair:
                 if proposal.collides:
@@ -376,24 +417,25 @@ class LearnedPlanner:
                         PlanStatus.NO_VALID_PATH, path_m=proposal.path_m,
                         message=f"the network's path collides on {int(proposal.bad.sum())} "
                                 f"of {proposal.bad.size} segments (repair off)")
-                return self._checked(context, self._pulled(context, proposal.path_m),
+                return checked(context, self._pulled(context, proposal.path_m),
                                      PathSource.NETWORK)
             if not proposal.collides:
-                network = self._pulled(context, proposal.path_m)
-                straight = float(np.linalg.norm(goal_m - start_m))
-                if length_m(network) <= (1.0 + self.config.network_length_slack) * straight:
-                    return self._checked(context, network, PathSource.NETWORK)
-        found = context.search.plan(context.to_cell(start_m), context.to_cell(goal_m),
-                                    self.config.repair_time_budget_s)
+                if network is None:
+                    network = self._pulled(context, proposal.path_m)
+                if self._certified(network, start_m, goal_m):
+                    return checked(context, network, PathSource.NETWORK)
+        if found is None:
+            found = context.search.plan(context.to_cell(start_m), context.to_cell(goal_m),
+                                        self.config.repair_time_budget_s)
         if found.status == SearchStatus.FOUND:
             path = context.occupancy.cell_to_world(found.path_cell)
             path[0], path[-1] = start_m, goal_m
             if network is not None and length_m(network) <= (
                     1.0 + self.config.network_length_slack) * length_m(path):
-                return self._checked(context, network, PathSource.NETWORK)
-            return self._checked(context, path, PathSource.SEARCH)
+                return checked(context, network, PathSource.NETWORK)
+            return checked(context, path, PathSource.SEARCH)
         if network is not None:                 # the search ran out of time: keep the network's
-            return self._checked(context, network, PathSource.NETWORK)
+            return checked(context, network, PathSource.NETWORK)
         if found.status == SearchStatus.TIMEOUT:
             return PlanResult(PlanStatus.TIMEOUT,
                               message=f"the search found no path within "
@@ -511,6 +553,12 @@ def _pin_endpoints_many(paths: Sequence[Any], starts_m: Sequence[np.ndarray],
     for i in np.flatnonzero(~near).tolist():                      # the rest one by one
         pinned[i] = _pin_endpoints(paths[i], starts_m[i], goals_m[i])
     return pinned
+
+
+def _unchecked(context: MapContext, path: np.ndarray, source: PathSource) -> PlanResult:
+    """A SUCCESS result whose final check is still to come (:meth:`_checked_many`)."""
+    del context
+    return PlanResult(PlanStatus.SUCCESS, path_m=path, source=source)
 
 
 def _with_time(result: PlanResult, planning_time_s: float) -> PlanResult:

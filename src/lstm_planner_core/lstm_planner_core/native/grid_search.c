@@ -51,6 +51,8 @@ typedef struct {
     int64_t expanded;            /* nodes expanded by the last search */
     double *points;              /* the last plan's pulled points [n, 2] */
     int64_t points_cap;
+    double *batch;               /* the last lp_search_plan_many's points [total, 2] */
+    int64_t batch_cap;
 } Search;
 
 /* A new search workspace for the bool mask blocked[rows * cols] (row-major, row = y). */
@@ -85,7 +87,8 @@ void lp_search_free(Search *s)
 {
     if (!s)
         return;
-    free(s->free); free(s->node); free(s->path); free(s->heap); free(s->points); free(s);
+    free(s->free); free(s->node); free(s->path); free(s->heap); free(s->points); free(s->batch);
+    free(s);
 }
 
 int64_t lp_search_expanded(const Search *s) { return s->expanded; }
@@ -523,3 +526,40 @@ int64_t lp_search_plan(Search *s, double sx, double sy, double gx, double gy,
     }
     return w;
 }
+
+/* lp_search_plan for n queries (points [n, 2] each, cell coordinates): the pulled points of
+ * query i are appended to out (grown as needed; lp_search_batch_points) and counts[i] is
+ * their number, or lp_search_plan's 0 / -1 for no path / out of time; expanded[i] the cells
+ * expanded. Each query has its own time_limit_s. Returns the total number of points, or -2
+ * when memory ran out. */
+int64_t lp_search_plan_many(Search *s, int64_t n, const double *starts, const double *goals,
+                            double time_limit_s, int32_t method, int64_t *counts,
+                            int64_t *expanded)
+{
+    int64_t total = 0;
+    for (int64_t i = 0; i < n; ++i) {
+        const int64_t m = lp_search_plan(s, starts[2 * i], starts[2 * i + 1], goals[2 * i],
+                                         goals[2 * i + 1], time_limit_s, method);
+        expanded[i] = s->expanded;
+        counts[i] = m;
+        if (m == -2)
+            return -2;
+        if (m <= 0)
+            continue;
+        if (total + m > s->batch_cap) {
+            int64_t cap = s->batch_cap ? s->batch_cap : 1024;
+            while (cap < total + m)
+                cap *= 2;
+            double *grown = realloc(s->batch, (size_t)cap * 2 * sizeof(double));
+            if (!grown)
+                return -2;
+            s->batch = grown;
+            s->batch_cap = cap;
+        }
+        memcpy(s->batch + 2 * total, s->points, (size_t)m * 2 * sizeof(double));
+        total += m;
+    }
+    return total;
+}
+
+const double *lp_search_batch_points(const Search *s) { return s->batch; }
