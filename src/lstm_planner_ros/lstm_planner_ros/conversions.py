@@ -376,3 +376,44 @@ def summary_to_result(summary: BuildSummary) -> BuildDataset.Result:
                                paths_attempted=int(summary.paths_attempted),
                                paths_kept=int(summary.paths_kept),
                                dataset_path=str(summary.output_dir), message=summary.message)
+
+
+# --- Nav2 (nav2_msgs/action/ComputePathToPose; nav2_msgs is optional, so types are passed) ---
+
+# PlanPath's codes 400..408 are Nav2's ComputePathToPose codes 200..208 (same order).
+_PLAN_PATH_TO_NAV2_OFFSET = 200
+
+
+def nav2_error_code(code: int, result_type: type) -> int:
+    """The ComputePathToPose error code of a PlanPath error code / core PlanStatus value.
+
+    NONE stays NONE; UNKNOWN..NO_VALID_PATH map one to one; lstm-planner's own codes
+    (INVALID_MAP, INVALID_INPUT, NO_MAP), which Nav2 has not, become UNKNOWN.
+    """
+    code = int(code)
+    if code == PlanPath.Response.NONE:
+        return int(result_type.NONE)
+    if PlanPath.Response.UNKNOWN <= code <= PlanPath.Response.NO_VALID_PATH:
+        return code - _PLAN_PATH_TO_NAV2_OFFSET
+    return int(result_type.UNKNOWN)
+
+
+def nav2_status_name(code: int, result_type: type) -> str:
+    """The ComputePathToPose constant name of an error code (e.g. 204 -> 'GOAL_OUTSIDE_MAP')."""
+    for name in dir(result_type):
+        if name.isupper() and getattr(result_type, name) == code:
+            return name
+    return f"CODE_{code}"
+
+
+def compute_path_result(result_type: type, code: int, message: str, path_m: np.ndarray,
+                        frame_id: str, stamp: Time, planning_time_s: float):
+    """A ComputePathToPose.Result: the path (framed, stamped; empty unless NONE), the time,
+    the Nav2 error code and its message."""
+    out = result_type()
+    out.error_code = int(code)
+    out.error_msg = message
+    out.planning_time = duration_from_seconds(planning_time_s)
+    points = path_m if code == result_type.NONE else np.zeros((0, 2))
+    out.path = path_to_msg(points, frame_id, stamp)
+    return out

@@ -6,6 +6,8 @@ Interface (names are relative, so they remap):
                 initialpose  geometry_msgs/PoseWithCovarianceStamped (RViz "2D Pose Estimate")
     publishes   plan         nav_msgs/Path in the map's frame, stamped, only for valid paths
     serves      plan_path    lstm_planner_msgs/srv/PlanPath
+                compute_path_to_pose  nav2_msgs/action/ComputePathToPose (when importable),
+                with costmaps, the robot pose and replanning: lstm_planner_ros.nav2_bridge
     parameters  see lstm_planner_ros.parameters (installed config/planner.yaml lists them)
 
 The node converts messages (lstm_planner_ros.conversions), validates what the core cannot know
@@ -37,6 +39,8 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from lstm_planner_ros import conversions as conv
+from lstm_planner_ros.nav2_bridge import Nav2Bridge
+from lstm_planner_ros.nav2_params import NAV2_PARAMETERS
 from lstm_planner_ros.parameters import (PLANNER_PARAMETERS, PlannerNodeSettings,
                                          default_values, planner_settings_from_values)
 from lstm_planner_ros.qos import MAP_QOS, PLAN_QOS, POSE_QOS
@@ -85,6 +89,13 @@ class PlannerNode(Node):
                                  POSE_QOS)
         self.create_subscription(PoseStamped, "goal_pose", self._on_goal, POSE_QOS)
         self.create_service(PlanPath, "plan_path", self._on_plan_path)
+        # Costmap, robot pose, start escape, replanning and compute_path_to_pose.
+        try:
+            self._nav2 = Nav2Bridge(self, self._plan, lambda: self.config.blocking,
+                                    self._plan_pub.publish)
+        except (ValueError, ParameterException) as exc:
+            self.destroy_node()
+            raise StartupError(f"invalid parameter: {exc}") from exc
         self.get_logger().info(
             f"ready: model {self._settings.model_path}; waiting for a map on "
             f"'{self.resolve_topic_name('map')}', goals on "
@@ -111,12 +122,13 @@ class PlannerNode(Node):
     def _warn_unknown_overrides(self) -> None:
         """Warn about given parameters this node does not have (a typo is otherwise silent)."""
         given = set(getattr(self, "_parameter_overrides", {}))
-        known = {spec.name for spec in PLANNER_PARAMETERS} | {"use_sim_time"}
+        specs = (*PLANNER_PARAMETERS, *NAV2_PARAMETERS)
+        known = {spec.name for spec in specs} | {"use_sim_time"}
         unknown = sorted(n for n in given - known if not n.startswith("qos_overrides."))
         if unknown:
             self.get_logger().warning(
                 f"unknown parameter(s) ignored: {', '.join(unknown)} (known: "
-                f"{', '.join(spec.name for spec in PLANNER_PARAMETERS)})")
+                f"{', '.join(spec.name for spec in specs)})")
 
     def _parameter_values(self, overrides: list[Parameter] | None = None) -> dict[str, Any]:
         """Current values of the planner parameters, with ``overrides`` applied."""
@@ -193,6 +205,7 @@ class PlannerNode(Node):
             f"map received: {occupancy.width_cells}x{occupancy.height_cells} cells at "
             f"{occupancy.resolution_m:g} m, x [{x0:g}, {x1:g}] y [{y0:g}, {y1:g}] in frame "
             f"'{occupancy.frame_id}'")
+        self._nav2.on_map(occupancy)
 
     def _on_start(self, msg: PoseWithCovarianceStamped) -> None:
         """Remember the start pose (checked against the map's frame when one is known)."""
@@ -209,7 +222,7 @@ class PlannerNode(Node):
 
     def _on_goal(self, msg: PoseStamped) -> None:
         """Plan from the current start to this goal and publish the path on success."""
-        occupancy = self._map
+        occupancy = self._nav2.planning_map(self._map)
         if occupancy is None:
             self._log_goal_refused(PlanPath.Response.NO_MAP,
                                    f"no map received on '{self.resolve_topic_name('map')}' "
@@ -222,12 +235,14 @@ class PlannerNode(Node):
         except conv.ConversionError as exc:
             self._log_goal_refused(exc.code, str(exc))
             return
-        result = self._plan(occupancy, start_xy, goal_xy, None)
+        planned = self._nav2.plan(occupancy, start_xy, goal_xy)
+        result = planned.result
         if not result.ok:
             self._log_goal_refused(int(result.status), result.message)
             return
         self._plan_pub.publish(conv.path_to_msg(result.path_m, occupancy.frame_id,
                                                 self.get_clock().now().to_msg()))
+        self._nav2.goal_planned(occupancy, goal_xy, planned)
         self.get_logger().info(
             f"plan published: {len(result.path_m)} poses from {result.source.value} in "
             f"{1e3 * result.planning_time_s:.1f} ms")

@@ -14,3 +14,8 @@ POSE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
 PLAN_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                       reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.VOLATILE)
+# The robot's pose as AMCL publishes amcl_pose: reliable and latched, so a late subscriber
+# still gets the last pose (a publisher must be transient_local too to match).
+ROBOT_POSE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                            reliability=ReliabilityPolicy.RELIABLE,
+                            durability=DurabilityPolicy.TRANSIENT_LOCAL)
