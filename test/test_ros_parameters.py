@@ -8,6 +8,8 @@ import pytest
 import yaml
 from lstm_planner_core.planner import PlannerConfig
 
+from lstm_planner_ros.nav2_params import (NAV2_PARAMETERS, Nav2Settings, nav2_default_values,
+                                          nav2_settings_from_values)
 from lstm_planner_ros.parameters import (PLANNER_PARAMETERS, default_model_path,
                                          default_values, planner_settings_from_values)
 
@@ -17,8 +19,8 @@ YAML = Path(__file__).resolve().parents[1] / "src" / "lstm_planner_ros" / "confi
 
 def test_yaml_lists_every_parameter_with_the_declared_default():
     values = yaml.safe_load(YAML.read_text())["planner_node"]["ros__parameters"]
-    assert set(values) == {spec.name for spec in PLANNER_PARAMETERS}
-    defaults = default_values()
+    assert set(values) == {spec.name for spec in (*PLANNER_PARAMETERS, *NAV2_PARAMETERS)}
+    defaults = {**default_values(), **nav2_default_values()}
     for name, value in values.items():
         assert value == defaults[name] and type(value) is type(defaults[name]), name
 
@@ -95,3 +97,12 @@ def test_default_model_is_general_only_once_it_beats_paper(tmp_path, monkeypatch
          "baseline": {"unseen": {"mean_success_rate": 0.2},
                       "table3_paper_maps": {"mean_success_rate": 0.96}}}))
     assert default_model_path() == str(general)
+
+
+def test_nav2_defaults_and_invalid_values():
+    assert nav2_settings_from_values(nav2_default_values()) == Nav2Settings()
+    for name, value in (("map_wait_timeout", -1.0), ("start_escape_max_distance", 0.0),
+                        ("replan_min_interval", float("nan")), ("costmap_blocking_cost", 0),
+                        ("robot_pose_topic", " ")):
+        with pytest.raises(ValueError, match=name):
+            nav2_settings_from_values(dict(nav2_default_values(), **{name: value}))

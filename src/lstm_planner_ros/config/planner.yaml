@@ -40,3 +40,32 @@ planner_node:
     # initialpose are refused.
     use_default_start: true
     default_start: [-0.75, 0.75]
+    # --- Nav2 (docs/NAV2.md) ---
+    # Serve nav2_msgs/action/ComputePathToPose on compute_path_to_pose when nav2_msgs is
+    # importable (a log line says when it is not). Read at start-up only.
+    nav2_action_server: true
+    # The planner_id goals may name (Nav2's default behaviour trees ask for GridBased); an
+    # empty planner_id is accepted too, any other is INVALID_PLANNER.
+    planner_id: "GridBased"
+    # A goal arriving before any map or costmap waits this long for one, then TIMEOUT (s).
+    map_wait_timeout: 1.0
+    # The robot's pose (PoseWithCovarianceStamped, reliable + transient_local like AMCL):
+    # the start of use_start=false goals and of replans. Read at start-up only.
+    robot_pose_topic: "amcl_pose"
+    # Nav2's global costmap (OccupancyGrid, costs 0..100); once one arrives, goals plan on it
+    # instead of the map. "" = no costmap. Read at start-up only.
+    costmap_topic: "global_costmap/costmap"
+    # A costmap cell with cost >= this blocks (99 inscribed, 100 lethal).
+    costmap_blocking_cost: 99
+    # A start inside an obstacle or its inflation: begin the path with the shortest escape to
+    # free space (the result says so) instead of START_OCCUPIED.
+    allow_start_escape: false
+    # Free space must be within this distance of an occupied start (m, > 0).
+    start_escape_max_distance: 0.5
+    # Replan the active path (the last goal's) when a new map or costmap makes it collide.
+    replan_on_map_change: true
+    # Network recalls per replan before repair (1..8; 0: network_attempts): a moved obstacle
+    # is new to the network, so one recall and then repair is several times faster.
+    replan_network_attempts: 1
+    # Replans at least this far apart (s, 0: no limit).
+    replan_min_interval: 0.1

@@ -109,7 +109,7 @@ class ComputePathToPoseServer:
 
     def _on_accepted(self, handle: ServerGoalHandle) -> None:
         """The newest goal aborts a waiting one, then plans now or waits for a map."""
-        self._latest = bytes(handle.goal_id.uuid)
+        self._latest = _uuid(handle)
         if self._waiting is not None:
             previous, self._waiting = self._waiting, None
             self._stop_timer()
@@ -124,7 +124,7 @@ class ComputePathToPoseServer:
         self._timer = self._node.create_timer(max(timeout, 1e-3), self._on_wait_timeout)
 
     def _on_cancel(self, handle: ServerGoalHandle) -> CancelResponse:
-        if self._waiting is not None and self._waiting.goal_id.uuid == handle.goal_id.uuid:
+        if self._waiting is not None and _uuid(self._waiting) == _uuid(handle):
             self._waiting = None
             self._stop_timer()
             # Runs after this request has moved the goal to CANCELING.
@@ -171,7 +171,7 @@ class ComputePathToPoseServer:
         if outcome == _Outcome.CANCEL:     # the cancel did not (yet) reach the handle
             handle.abort()
             return self._result(codes.UNKNOWN, "canceled")
-        if outcome == _Outcome.PLAN and self._latest != bytes(handle.goal_id.uuid):
+        if outcome == _Outcome.PLAN and self._latest != _uuid(handle):
             outcome = _Outcome.PREEMPTED
         if outcome == _Outcome.PREEMPTED:
             handle.abort()
@@ -212,3 +212,8 @@ class ComputePathToPoseServer:
         else:
             logger.warning(f"{ACTION_NAME} failed "
                            f"[{conv.nav2_status_name(code, self._type.Result)}]: {message}")
+
+
+def _uuid(handle: ServerGoalHandle) -> bytes:
+    """A goal's id as bytes (the message holds a uint8 array)."""
+    return bytes(handle.goal_id.uuid)

@@ -20,14 +20,15 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
 from geometry_msgs.msg import PoseWithCovarianceStamped
 from lstm_planner_core.costmap import lethal_cells, obstacle_cells, planning_map_from_costmap
 from lstm_planner_core.occupancy_map import BlockingConfig, OccupancyMap
-from lstm_planner_core.planner_types import PlanResult
+from lstm_planner_core.planner import LearnedPlanner
+from lstm_planner_core.planner_types import PlanResult, PlanStatus
 from lstm_planner_core.replanning import ActivePath, ReplanDecision, ReplanPolicy
 from lstm_planner_core.start_escape import EscapedPlan, plan_with_escape
 from lstm_planner_msgs.srv import PlanPath
@@ -66,15 +67,25 @@ class _Pose:
 class Nav2Bridge:
     """The node's Nav2 behaviour; create it after the node's own parameters and publishers."""
 
-    def __init__(self, node: Node, plan: PlanFn, blocking: Callable[[], BlockingConfig],
+    def __init__(self, node: Node, plan: PlanFn, planner: Callable[[], LearnedPlanner],
+                 blocking: Callable[[], BlockingConfig],
                  publish_plan: Callable[[Path], None]) -> None:
         """Declare the Nav2 parameters, open the costmap and pose topics and the action.
+
+        Args:
+            node: the planner node.
+            plan: the node's planning call (its one planner, errors caught).
+            planner: the node's current planner (replans reuse its proposer and model).
+            blocking: the node's current blocking config.
+            publish_plan: publishes a path on ``plan``.
 
         Raises:
             ValueError: invalid start-up values of the Nav2 parameters.
         """
         self._node = node
         self._plan_fn = plan
+        self._planner = planner
+        self._replanner: tuple[LearnedPlanner, int, LearnedPlanner] | None = None
         self._blocking = blocking
         self._publish_plan = publish_plan
         defaults = nav2_default_values()
@@ -260,12 +271,14 @@ class Nav2Bridge:
     def _surface(self) -> _Surface | None:
         return self._costmap if self._costmap is not None else self._map
 
-    def _plan_on(self, surface: _Surface, start_xy: np.ndarray,
-                 goal_xy: np.ndarray) -> EscapedPlan:
+    def _plan_on(self, surface: _Surface, start_xy: np.ndarray, goal_xy: np.ndarray,
+                 replan: bool = False) -> EscapedPlan:
         occupancy = surface.occupancy
         blocking = self._blocking()
 
         def plan(start: np.ndarray, goal: np.ndarray) -> PlanResult:
+            if replan:
+                return self._replan_query(occupancy, start, goal)
             return self._plan_fn(occupancy, start, goal, None)
 
         if not self.settings.escape.enabled:
@@ -274,6 +287,28 @@ class Nav2Bridge:
             obstacle_cells(occupancy, blocking)
         return plan_with_escape(plan, occupancy, occupancy.blocked(blocking), obstacles,
                                 start_xy, goal_xy, self.settings.escape)
+
+    def _replan_query(self, occupancy: OccupancyMap, start: np.ndarray,
+                      goal: np.ndarray) -> PlanResult:
+        """One replan query: the node's planner with replan_network_attempts recalls.
+
+        The same proposer (and so the same loaded model) under another attempt count; only
+        the planner's per-map cache is its own.
+        """
+        base = self._planner()
+        attempts = self.settings.replan_network_attempts
+        if attempts == 0 or attempts == base.config.network_attempts:
+            return self._plan_fn(occupancy, start, goal, None)
+        if self._replanner is None or self._replanner[0] is not base \
+                or self._replanner[1] != attempts:
+            config = replace(base.config, network_attempts=attempts)
+            self._replanner = (base, attempts, LearnedPlanner(base.proposer, config))
+        try:
+            return self._replanner[2].plan(occupancy, start, goal)
+        except Exception as exc:  # noqa: BLE001 - bad input must never kill the node
+            self._node.get_logger().error(f"planner raised {type(exc).__name__}: {exc}")
+            return PlanResult(status=PlanStatus.UNKNOWN,
+                              message=f"planner error: {type(exc).__name__}: {exc}")
 
     def _set_active(self, occupancy: OccupancyMap, goal_xy: np.ndarray,
                     planned: EscapedPlan) -> None:
@@ -329,7 +364,7 @@ class Nav2Bridge:
         start = active.path_m[0]
         if self._pose is not None and self._pose.frame_id in ("", active.frame_id):
             start = self._pose.xy
-        planned = self._plan_on(surface, start, active.goal_m)
+        planned = self._plan_on(surface, start, active.goal_m, replan=True)
         result = planned.result
         logger = self._node.get_logger()
         if not result.ok:

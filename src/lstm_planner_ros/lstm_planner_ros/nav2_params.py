@@ -15,6 +15,7 @@ from typing import Any
 from lstm_planner_core.costmap import INSCRIBED_COST, LETHAL_COST, CostmapConfig
 from lstm_planner_core.replanning import ReplanConfig
 from lstm_planner_core.start_escape import EscapeConfig
+from lstm_planner_core.symmetric_recall import MAX_ATTEMPTS
 from rcl_interfaces.msg import ParameterType
 
 from lstm_planner_ros.parameters import ParameterSpec
@@ -54,6 +55,10 @@ NAV2_PARAMETERS: tuple[ParameterSpec, ...] = (
     ParameterSpec("replan_on_map_change", ParameterType.PARAMETER_BOOL,
                   "When a new map or costmap makes the active path (the last goal's) collide, "
                   "plan that goal again from the robot's latest pose and publish it on plan."),
+    ParameterSpec("replan_network_attempts", ParameterType.PARAMETER_INTEGER,
+                  "Network recalls per replan before repair (1..8; 0: network_attempts). A "
+                  "moved obstacle is new to the network, so further recalls rarely help and a "
+                  "replan with one is several times faster.", int_range=(0, MAX_ATTEMPTS)),
     ParameterSpec("replan_min_interval", ParameterType.PARAMETER_DOUBLE,
                   "Replans are at least this far apart; a map arriving sooner is checked when "
                   "the interval has passed (seconds, 0: no limit).", float_range=(0.0, 3600.0)),
@@ -73,6 +78,7 @@ class Nav2Settings:
         costmap: how costs block.
         escape: the start escape.
         replan: replanning on map changes.
+        replan_network_attempts: network recalls per replan (0: the planner's own setting).
     """
 
     action_server: bool = True
@@ -83,6 +89,7 @@ class Nav2Settings:
     costmap: CostmapConfig = CostmapConfig()
     escape: EscapeConfig = EscapeConfig()
     replan: ReplanConfig = ReplanConfig()
+    replan_network_attempts: int = 1
 
 
 def nav2_default_values() -> dict[str, Any]:
@@ -98,6 +105,7 @@ def nav2_default_values() -> dict[str, Any]:
         "allow_start_escape": bool(s.escape.enabled),
         "start_escape_max_distance": float(s.escape.max_distance_m),
         "replan_on_map_change": bool(s.replan.enabled),
+        "replan_network_attempts": int(s.replan_network_attempts),
         "replan_min_interval": float(s.replan.min_interval_s),
     }
 
@@ -120,6 +128,9 @@ def nav2_settings_from_values(values: Mapping[str, Any]) -> Nav2Settings:
     cost = int(values["costmap_blocking_cost"])
     if not 1 <= cost <= LETHAL_COST:
         raise ValueError(f"costmap_blocking_cost must be in 1..{LETHAL_COST}, got {cost}")
+    attempts = int(values["replan_network_attempts"])
+    if not 0 <= attempts <= MAX_ATTEMPTS:
+        raise ValueError(f"replan_network_attempts must be in 0..{MAX_ATTEMPTS}, got {attempts}")
     pose_topic = str(values["robot_pose_topic"]).strip()
     if not pose_topic:
         raise ValueError("robot_pose_topic must not be empty")
@@ -131,7 +142,8 @@ def nav2_settings_from_values(values: Mapping[str, Any]) -> Nav2Settings:
         costmap=CostmapConfig(blocking_cost=cost),
         escape=EscapeConfig(enabled=bool(values["allow_start_escape"]), max_distance_m=reach),
         replan=ReplanConfig(enabled=bool(values["replan_on_map_change"]),
-                            min_interval_s=interval))
+                            min_interval_s=interval),
+        replan_network_attempts=attempts)
 
 
 def _finite(values: Mapping[str, Any], name: str) -> float:

@@ -80,6 +80,14 @@ class PlannerNode(Node):
             raise
         self._map: OccupancyMap | None = None
         self._start: _Start | None = None
+        # Costmap, robot pose, start escape, replanning and compute_path_to_pose.
+        try:
+            self._nav2 = Nav2Bridge(self, self._plan, lambda: self._planner,
+                                    lambda: self.config.blocking,
+                                    lambda msg: self._plan_pub.publish(msg))
+        except (ValueError, ParameterException) as exc:
+            self.destroy_node()
+            raise StartupError(f"invalid parameter: {exc}") from exc
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
         self._plan_pub = self.create_publisher(Path, "plan", PLAN_QOS)
@@ -89,13 +97,6 @@ class PlannerNode(Node):
                                  POSE_QOS)
         self.create_subscription(PoseStamped, "goal_pose", self._on_goal, POSE_QOS)
         self.create_service(PlanPath, "plan_path", self._on_plan_path)
-        # Costmap, robot pose, start escape, replanning and compute_path_to_pose.
-        try:
-            self._nav2 = Nav2Bridge(self, self._plan, lambda: self.config.blocking,
-                                    self._plan_pub.publish)
-        except (ValueError, ParameterException) as exc:
-            self.destroy_node()
-            raise StartupError(f"invalid parameter: {exc}") from exc
         self.get_logger().info(
             f"ready: model {self._settings.model_path}; waiting for a map on "
             f"'{self.resolve_topic_name('map')}', goals on "
