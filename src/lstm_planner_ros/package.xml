@@ -16,6 +16,9 @@
   <exec_depend>ament_index_python</exec_depend>
   <exec_depend>lstm_planner_core</exec_depend>
   <exec_depend>lstm_planner_msgs</exec_depend>
+  <!-- Optional at run time: with it planner_node also serves Nav2's compute_path_to_pose;
+       without it (no nav2_msgs importable) the node logs so once and serves the rest. -->
+  <exec_depend>nav2_msgs</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 
