@@ -54,7 +54,8 @@ def obstacle_on_path(base: OccupancyMap, path_m: np.ndarray, fraction: float,
     point = np.array([np.interp(fraction * along[-1], along, path_m[:, k]) for k in (0, 1)])
     col, row = np.floor(base.world_to_cell(point)).astype(int)
     grid = base.grid.copy()
-    grid[max(row - half_cells, 0):row + half_cells, max(col - half_cells, 0):col + half_cells] = 100
+    rows = slice(max(row - half_cells, 0), row + half_cells)
+    grid[rows, max(col - half_cells, 0):col + half_cells] = 100
     moved = base.with_grid(grid)
     blocked = moved.blocked(BLOCKING)
     for xy in keep_free:
@@ -100,8 +101,7 @@ class ReplanRig:
 
     def publish_map(self, occupancy: OccupancyMap) -> float:
         """Publish a map (latched); the time just before publishing."""
-        msg = conv.occupancy_map_to_msg(occupancy, self.driver.get_clock().now().to_msg()
-                                        if hasattr(self, "driver") else None)
+        msg = conv.occupancy_map_to_msg(occupancy, self.driver.get_clock().now().to_msg())
         sent = time.perf_counter()
         self.map_pub.publish(msg)
         return sent

@@ -10,6 +10,7 @@ to import it; :func:`import_nav2_msgs` makes this process import it.
 from __future__ import annotations
 
 import ctypes
+import fcntl
 import hashlib
 import os
 import shutil
@@ -52,11 +53,22 @@ def ensure_built() -> Path:
         Nav2WorkspaceError: colcon failed (its output in the message).
     """
     wanted = _source_hash()
-    if STAMP.is_file() and STAMP.read_text().strip() == wanted and PYTHON_DIR.is_dir():
-        return PREFIX
+    WORKSPACE.parent.mkdir(parents=True, exist_ok=True)
+    # One build at a time, also across concurrent test sessions.
+    with open(WORKSPACE.parent / "nav2_test_ws.lock", "w", encoding="utf-8") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        if STAMP.is_file() and STAMP.read_text().strip() == wanted and PYTHON_DIR.is_dir():
+            return PREFIX
+        return _build(wanted)
+
+
+def _build(wanted: str) -> Path:
+    """Build the package afresh into WORKSPACE and stamp it with ``wanted``."""
     shutil.rmtree(WORKSPACE, ignore_errors=True)
     src = WORKSPACE / "src" / "nav2_msgs"
     shutil.copytree(SOURCE, src, ignore=shutil.ignore_patterns("COLCON_IGNORE"))
+    # The project's own `colcon build` must never pick this workspace up.
+    (WORKSPACE / "COLCON_IGNORE").write_text("")
     venv = Path(sys.prefix)
     env = dict(os.environ, AMENT_PREFIX_PATH=str(venv), CMAKE_PREFIX_PATH=str(venv))
     cmd = ["colcon", "build", "--base-paths", "src", "--event-handlers", "console_cohesion-",

@@ -11,6 +11,7 @@ that wait for a map (preemption, cancel, TIMEOUT), and is then given Nav2's infl
 
 from __future__ import annotations
 
+import json
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -191,6 +192,28 @@ def assert_free_path(points: np.ndarray, occ: OccupancyMap, start, goal) -> None
     assert len(points) >= 2
     assert np.allclose(points[0], start) and np.allclose(points[-1], goal)
     assert path_is_free_m(occ, points, BLOCKING), "path collides"
+
+
+def test_the_test_package_has_the_jazzy_interface(nav2):
+    action = nav2.ComputePathToPose
+    assert list(action.Goal.get_fields_and_field_types().items()) == [
+        ("goal", "geometry_msgs/PoseStamped"), ("start", "geometry_msgs/PoseStamped"),
+        ("planner_id", "string"), ("use_start", "boolean")]
+    assert list(action.Result.get_fields_and_field_types().items()) == [
+        ("path", "nav_msgs/Path"), ("planning_time", "builtin_interfaces/Duration"),
+        ("error_code", "uint16"), ("error_msg", "string")]
+    assert action.Feedback.get_fields_and_field_types() == {}
+    codes = {name: getattr(action.Result, name) for name in (
+        "NONE", "UNKNOWN", "INVALID_PLANNER", "TF_ERROR", "START_OUTSIDE_MAP",
+        "GOAL_OUTSIDE_MAP", "START_OCCUPIED", "GOAL_OCCUPIED", "TIMEOUT", "NO_VALID_PATH")}
+    assert list(codes.values()) == [0, *range(200, 209)]
+    # The RIHS01 type hash of this definition (fields and types only): a change to the .action
+    # that would break wire compatibility with ros-jazzy-nav2-msgs changes it.
+    described = json.loads((nav2_workspace.PREFIX / "share" / "nav2_msgs" / "action" /
+                            "ComputePathToPose.json").read_text())
+    hashes = {h["type_name"]: h["hash_string"] for h in described["type_hashes"]}
+    assert hashes["nav2_msgs/action/ComputePathToPose"] == \
+        "RIHS01_b11d50c914791956069419b8f4ad441e3c66fcfbd9461f8e87110b77dc6febe9"
 
 
 # --- /a: the action on a map ------------------------------------------------------------------

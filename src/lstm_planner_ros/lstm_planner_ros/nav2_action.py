@@ -96,11 +96,6 @@ class ComputePathToPoseServer:
         """The resolved action name."""
         return self._node.resolve_service_name(ACTION_NAME)
 
-    def destroy(self) -> None:
-        """Destroy the action server and its timer."""
-        self._stop_timer()
-        self._server.destroy()
-
     # --- goal life cycle -----------------------------------------------------------------
 
     def _on_goal(self, goal: Any) -> GoalResponse:

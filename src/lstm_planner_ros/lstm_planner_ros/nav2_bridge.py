@@ -50,7 +50,8 @@ PlanFn = Callable[[OccupancyMap, np.ndarray, np.ndarray, "bool | None"], PlanRes
 
 @dataclass(frozen=True)
 class _Surface:
-    """A map to plan on: ``occupancy`` (what the planner sees) and its obstacles proper."""
+    """A map to plan on: ``occupancy`` (what the planner sees), where it came from, and for a
+    costmap the costmap as received (its lethal cells are the obstacles an escape avoids)."""
 
     occupancy: OccupancyMap
     source: str                      # "map" or "costmap"
@@ -91,7 +92,7 @@ class Nav2Bridge:
         defaults = nav2_default_values()
         for spec in NAV2_PARAMETERS:
             node.declare_parameter(spec.name, defaults[spec.name], spec.descriptor())
-        self.settings = nav2_settings_from_values(self._values())
+        self.settings: Nav2Settings = nav2_settings_from_values(self._values())
         node.add_on_set_parameters_callback(self._validate_parameters)
         node.add_post_set_parameters_callback(self._apply_parameters)
         self._map: _Surface | None = None
@@ -227,13 +228,6 @@ class Nav2Bridge:
         self._map = _Surface(occupancy, "map", None, time.perf_counter())
         self._surface_changed(self._map)
 
-    def destroy(self) -> None:
-        """Destroy the action server and timers."""
-        self._stop_replan_timer()
-        if self._action is not None:
-            self._action.destroy()
-            self._action = None
-
     # --- topics --------------------------------------------------------------------------
 
     def _on_costmap(self, msg: OccupancyGrid) -> None:
@@ -251,9 +245,9 @@ class Nav2Bridge:
             radius = self._blocking().robot_radius_m
             extra = (f"; robot_radius {radius:g} m inflates the already inflated costmap "
                      "again (set it to 0)") if radius > 0.0 else ""
+            topic = self._node.resolve_topic_name(self.settings.costmap_topic)
             self._node.get_logger().info(
-                f"costmap received on '{self._node.resolve_topic_name(self.settings.costmap_topic)}"
-                f"': {costmap.width_cells}x{costmap.height_cells} cells; goals now plan on the "
+                f"costmap received on '{topic}': {costmap.width_cells}x{costmap.height_cells} cells; goals now plan on the "
                 f"costmap (cost >= {self.settings.costmap.blocking_cost} blocks){extra}")
         self._surface_changed(self._costmap)
 
