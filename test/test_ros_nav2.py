@@ -384,3 +384,17 @@ def test_inflated_costmap_escape_and_replanning(driver, nav2, nodes, rosout):
     replan = plans.wait(count + 1)
     assert replan is not None, f"no replan:\n{nodes['b'].output()[-3000:]}"
     assert_free_path(conv.path_from_msg(replan), planning_map_from_costmap(moved), START, goal)
+
+
+def test_invalid_nav2_parameter_refuses_to_start(tmp_path):
+    model = write_tiny_model(tmp_path / "model")
+    proc = NodeProcess(installed_executable(INSTALL, "planner_node"),
+                       ["--ros-args", "-r", "__node:=refusing_nav2", "-p", f"model_path:={model}",
+                        "-p", "costmap_blocking_cost:=0"], tmp_path / "refusing.log")
+    try:
+        status = proc.wait_exit(60.0)
+        out = proc.output()
+        assert status == 1, out
+        assert "not starting" in out and "costmap_blocking_cost" in out, out
+    finally:
+        proc.close()

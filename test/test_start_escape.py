@@ -10,7 +10,7 @@ from lstm_planner_core.costmap import (CostmapConfig, lethal_cells, obstacle_cel
 from lstm_planner_core.occupancy_map import BlockingConfig, MapError, OccupancyMap
 from lstm_planner_core.planner_types import PathSource, PlanResult, PlanStatus
 from lstm_planner_core.replanning import (ActivePath, ReplanConfig, ReplanDecision,
-                                          ReplanPolicy)
+                                          ReplanPolicy, remaining_path)
 from lstm_planner_core.start_escape import (EscapeConfig, EscapeStatus, find_escape,
                                             plan_with_escape)
 
@@ -153,3 +153,18 @@ def test_replan_policy_checks_the_path_and_rate_limits():
     other = ActivePath(active.goal_m, path, "odom")
     policy.config = ReplanConfig()
     assert policy.decide(other, moved, blocked, 20.0).decision == ReplanDecision.OTHER_FRAME
+
+
+def test_only_the_path_ahead_of_the_robot_is_checked():
+    path = np.array([[-0.8, 0.0], [0.0, 0.0], [0.0, 0.8]])
+    ahead = remaining_path(path, np.array([-0.3, 0.1]))
+    assert np.allclose(ahead, [[-0.3, 0.0], [0.0, 0.0], [0.0, 0.8]])
+    assert np.allclose(remaining_path(path, None), path)
+    grid = np.zeros((100, 100), dtype=np.int8)
+    grid[45:55, 5:15] = 100                    # on the stretch already driven
+    occ = OccupancyMap(grid, RES, (-1.0, -1.0))
+    active = ActivePath(np.array([0.0, 0.8]), path, "map")
+    policy = ReplanPolicy(ReplanConfig())
+    assert policy.decide(active, occ, occ.blocked(), 0.0).decision == ReplanDecision.REPLAN
+    assert policy.decide(active, occ, occ.blocked(), 0.0, np.array([-0.3, 0.1])).decision \
+        == ReplanDecision.STILL_FREE

@@ -1,7 +1,7 @@
 """Replanning when the environment changes: when a new map makes the active path collide.
 
-The active path is the last goal's path. When a new map (or costmap) arrives, the path is
-checked on it with the exact rule (:mod:`lstm_planner_core.collision`); only if it now collides
+The active path is the last goal's path. When a new map (or costmap) arrives, the part of it
+still ahead of the robot is checked on it with the exact rule (:mod:`lstm_planner_core.collision`); only if it now collides
 is the goal planned again, from the robot's latest pose. :class:`ReplanPolicy` makes that
 decision and rate-limits it: replans are at least ``min_interval_s`` apart, and a map that
 arrives sooner is checked once the interval has passed (the latest map then, so a burst of maps
@@ -72,6 +72,27 @@ class Verdict:
     wait_s: float = 0.0
 
 
+def remaining_path(path_m: np.ndarray, robot_xy: np.ndarray | None) -> np.ndarray:
+    """The part of a polyline ``[T, 2]`` still ahead of the robot (metres).
+
+    The robot is projected onto its nearest segment; the rest starts at that projection. With
+    no robot pose (None) the whole path is ahead.
+    """
+    path = np.asarray(path_m, dtype=np.float64).reshape(-1, 2)
+    if robot_xy is None or path.shape[0] < 2:
+        return path
+    robot = np.asarray(robot_xy, dtype=np.float64).reshape(2)
+    a, b = path[:-1], path[1:]
+    d = b - a
+    length2 = np.einsum("ij,ij->i", d, d)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = np.clip(np.einsum("ij,ij->i", robot - a, d) / length2, 0.0, 1.0)
+    t = np.where(length2 > 0.0, t, 0.0)
+    foot = a + t[:, None] * d
+    k = int(np.argmin(np.einsum("ij,ij->i", foot - robot, foot - robot)))
+    return np.vstack([foot[k:k + 1], path[k + 1:]])
+
+
 def path_collides(occupancy: OccupancyMap, blocked: np.ndarray, path_m: np.ndarray) -> bool:
     """Whether a world polyline ``[T, 2]`` touches a blocked cell (or leaves the map)."""
     path = np.asarray(path_m, dtype=np.float64).reshape(-1, 2)
@@ -86,15 +107,17 @@ class ReplanPolicy:
         self._last_replan_s = -math.inf
 
     def decide(self, active: ActivePath | None, occupancy: OccupancyMap,
-               blocked: np.ndarray, now_s: float) -> Verdict:
-        """The verdict for ``occupancy`` (with its ``blocked`` mask) at time ``now_s``."""
+               blocked: np.ndarray, now_s: float,
+               robot_xy: np.ndarray | None = None) -> Verdict:
+        """The verdict for ``occupancy`` (with its ``blocked`` mask) at time ``now_s``; only
+        the path ahead of ``robot_xy`` (when given) is checked."""
         if not self.config.enabled:
             return Verdict(ReplanDecision.OFF)
         if active is None:
             return Verdict(ReplanDecision.NO_ACTIVE_PATH)
         if active.frame_id != occupancy.frame_id:
             return Verdict(ReplanDecision.OTHER_FRAME)
-        if not path_collides(occupancy, blocked, active.path_m):
+        if not path_collides(occupancy, blocked, remaining_path(active.path_m, robot_xy)):
             return Verdict(ReplanDecision.STILL_FREE)
         wait = self._last_replan_s + self.config.min_interval_s - now_s
         if wait > 0.0:

@@ -328,7 +328,9 @@ class Nav2Bridge:
             return
         occupancy = surface.occupancy
         blocked = occupancy.blocked(self._blocking())
-        verdict = self._policy.decide(self._active, occupancy, blocked, time.monotonic())
+        robot = self._pose.xy if self._pose is not None and self._active is not None \
+            and self._pose.frame_id in ("", self._active.frame_id) else None
+        verdict = self._policy.decide(self._active, occupancy, blocked, time.monotonic(), robot)
         if verdict.decision == ReplanDecision.DEFER:
             if self._replan_timer is None:
                 self._replan_timer = self._node.create_timer(verdict.wait_s,
