@@ -3,11 +3,12 @@
 path on ``plan``, measured from the map's publication (target p50 <= 20 ms on a paper map).
 
     scripts/with_env.sh python scripts/bench_replan.py                     # models/paper
-    scripts/with_env.sh python scripts/bench_replan.py --model DIR --trials 200 --env 3
+    scripts/with_env.sh python scripts/bench_replan.py --model DIR --trials 50 --env 0 1 2 3
 
 Starts planner_node from install/ (``make build`` first) with ``replan_min_interval:=0``,
-publishes a paper map (the paper's random environment ``--env``, 100x100 cells of 0.02 m) and
-the robot's pose on ``amcl_pose``, and sends one goal on ``goal_pose``. Each trial then
+publishes a paper map (``--env N``: models/paper/maps/map_NN, the paper's random environment
+N, 100x100 cells of 0.02 m) and the robot's pose on ``amcl_pose``, and sends one goal on
+``goal_pose`` (Cs -> Cg). Each trial then
 publishes the base map plus a square obstacle on a point of the active path (a different point
 each time) and times the publication until the replanned path arrives on ``plan``; each new
 path is checked collision-free on its map. The baseline, in the same run and on the same maps:
@@ -43,50 +44,62 @@ def percentiles(values_ms: list[float]) -> dict[str, float]:
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--model", help="model directory (default: models/paper)")
-    parser.add_argument("--env", type=int, default=0, help="paper random environment seed")
-    parser.add_argument("--trials", type=int, default=100)
+    parser.add_argument("--env", type=int, nargs="+", default=[0],
+                        help="paper maps (models/paper/maps/map_NN = environment seed NN)")
+    parser.add_argument("--trials", type=int, default=100, help="trials per map")
     parser.add_argument("--warmup", type=int, default=5, help="untimed trials first")
     parser.add_argument("--obstacle-cells", type=int, default=8,
                         help="edge of the moved square obstacle (cells)")
+    parser.add_argument("--param", action="append", default=[], metavar="NAME:=VALUE",
+                        help="extra planner_node parameter (repeatable), e.g. "
+                             "replan_network_attempts:=0")
     parser.add_argument("--json", help="write the figures to this file")
     args = parser.parse_args()
 
-    base = generate_environment(args.env).occupancy
+    bases = [generate_environment(env).occupancy for env in args.env]
     model, model_desc = pick_model(args.model, Path("/tmp"))
-    rig = ReplanRig(model, base, ROBOT)
+    rig = ReplanRig(model, bases[0], ROBOT,
+                    [arg for param in args.param for arg in ("-p", param)])
     replan_ms: list[float] = []
     fresh_ms: list[float] = []
     collided = skipped = missed = 0
+    rng = np.random.default_rng(0)
+    timed = 0
     try:
-        rig.send_goal(GOAL)
-        first = rig.wait_plan(1)
-        if first is None:
-            return fail(f"no plan for the first goal:\n{rig.node.output()[-3000:]}")
-        active = first[1]
-        rng = np.random.default_rng(0)
-        for trial in range(args.warmup + args.trials):
-            moved = obstacle_on_path(base, active, float(rng.uniform(0.3, 0.7)),
-                                     args.obstacle_cells // 2, [np.array(ROBOT), np.array(GOAL)])
-            if moved is None or is_free(moved, active):
-                skipped += 1
-                continue
+        for base in bases:
+            rig.publish_map(base)
+            rig.settle(0.5)              # a replan of the previous map's path may come first
             count = len(rig.plans)
-            sent = rig.publish_map(moved)
-            got = rig.wait_plan(count + 1)
-            if got is None:
-                missed += 1            # e.g. the goal became unreachable
-                continue
-            arrived, path = got
-            if not is_free(moved, path):
-                collided += 1
-            # Baseline: the same goal asked again on the same map.
-            sent_goal = rig.send_goal(GOAL)
-            fresh = rig.wait_plan(count + 2)
-            if trial >= args.warmup:
-                replan_ms.append(1e3 * (arrived - sent))
-                if fresh is not None:
-                    fresh_ms.append(1e3 * (fresh[0] - sent_goal))
-            active = fresh[1] if fresh is not None else path
+            rig.send_goal(GOAL)
+            first = rig.wait_plan(count + 1)
+            if first is None:
+                return fail(f"no plan for the first goal:\n{rig.node.output()[-3000:]}")
+            active = first[1]
+            for _ in range(args.trials):
+                moved = obstacle_on_path(base, active, float(rng.uniform(0.3, 0.7)),
+                                         args.obstacle_cells // 2,
+                                         [np.array(ROBOT), np.array(GOAL)])
+                if moved is None or is_free(moved, active):
+                    skipped += 1
+                    continue
+                count = len(rig.plans)
+                sent = rig.publish_map(moved)
+                got = rig.wait_plan(count + 1)
+                if got is None:
+                    missed += 1            # e.g. the goal became unreachable
+                    continue
+                arrived, path = got
+                if not (is_free(moved, path) and np.allclose(path[[0, -1]], [ROBOT, GOAL])):
+                    collided += 1
+                # Baseline: the same goal asked again on the same map.
+                sent_goal = rig.send_goal(GOAL)
+                fresh = rig.wait_plan(count + 2)
+                timed += 1
+                if timed > args.warmup:
+                    replan_ms.append(1e3 * (arrived - sent))
+                    if fresh is not None:
+                        fresh_ms.append(1e3 * (fresh[0] - sent_goal))
+                active = fresh[1] if fresh is not None else path
         rig.settle(0.3)
         node_ms = [float(m.group(1)) for line in rig.rosout.lines
                    if (m := _NODE_FIGURE.search(line.msg))][args.warmup:]
@@ -94,13 +107,14 @@ def main() -> int:
         rig.close()
     if not replan_ms:
         return fail("no replans were timed")
-    report = {"model": model_desc, "map": f"paper random environment {args.env}",
+    names = ", ".join(f"map_{env:02d}" for env in args.env)
+    report = {"model": model_desc, "map": f"paper maps {names}", "params": args.param,
               "map_to_replanned_path": percentiles(replan_ms),
               "node_map_arrival_to_publish": percentiles(node_ms) if node_ms else None,
               "baseline_goal_pose_to_plan": percentiles(fresh_ms) if fresh_ms else None,
               "replans_colliding": collided, "trials_skipped": skipped,
               "maps_without_replan": missed}
-    print(f"model: {model_desc}; map: {report['map']}; replans colliding: {collided}; "
+    print(f"model: {model_desc}; map: {report['map']}; params: {args.param}; replans colliding or misplaced: {collided}; "
           f"skipped trials: {skipped}; maps without a replan: {missed}")
     for key in ("map_to_replanned_path", "node_map_arrival_to_publish",
                 "baseline_goal_pose_to_plan"):

@@ -65,7 +65,7 @@ planner_node:
     # Replan the active path (the last goal's) when a new map or costmap makes it collide.
     replan_on_map_change: true
     # Network recalls per replan before repair (1..8; 0: network_attempts): a moved obstacle
-    # is new to the network, so one recall and then repair is several times faster.
+    # is new to the network, so one recall and then repair is about twice as fast.
     replan_network_attempts: 1
     # Replans at least this far apart (s, 0: no limit).
     replan_min_interval: 0.1

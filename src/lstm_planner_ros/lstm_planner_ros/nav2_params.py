@@ -58,7 +58,7 @@ NAV2_PARAMETERS: tuple[ParameterSpec, ...] = (
     ParameterSpec("replan_network_attempts", ParameterType.PARAMETER_INTEGER,
                   "Network recalls per replan before repair (1..8; 0: network_attempts). A "
                   "moved obstacle is new to the network, so further recalls rarely help and a "
-                  "replan with one is several times faster.", int_range=(0, MAX_ATTEMPTS)),
+                  "replan with one is about twice as fast.", int_range=(0, MAX_ATTEMPTS)),
     ParameterSpec("replan_min_interval", ParameterType.PARAMETER_DOUBLE,
                   "Replans are at least this far apart; a map arriving sooner is checked when "
                   "the interval has passed (seconds, 0: no limit).", float_range=(0.0, 3600.0)),
