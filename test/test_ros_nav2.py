@@ -188,6 +188,30 @@ class Plans:
         return self.msgs[count - 1] if len(self.msgs) >= count else None
 
 
+# The robot's pose published on /a/amcl_pose (latched, as AMCL does).
+ROBOT = (-0.6, 0.7)
+
+
+@pytest.fixture(scope="module")
+def robot_pub(driver: Node):
+    """A publisher of /a/amcl_pose (it publishes nothing until send_robot_pose)."""
+    return driver.create_publisher(PoseWithCovarianceStamped, "/a/amcl_pose", ROBOT_POSE_QOS)
+
+
+def send_robot_pose(driver: Node, client: "Nav2Client", pub) -> None:
+    """Publish ROBOT on /a/amcl_pose and wait until use_start: false goals plan from it."""
+    msg = PoseWithCovarianceStamped()
+    msg.header.frame_id = "map"
+    msg.pose.pose.position.x, msg.pose.pose.position.y = ROBOT
+    pub.publish(msg)
+
+    def from_pose() -> bool:
+        _, res = client.get_path(GOAL)
+        return res.error_code == client.action.Result.NONE
+
+    assert spin_until(driver, from_pose, TIMEOUT), "use_start false never used the robot pose"
+
+
 def assert_free_path(points: np.ndarray, occ: OccupancyMap, start, goal) -> None:
     assert len(points) >= 2
     assert np.allclose(points[0], start) and np.allclose(points[-1], goal)
@@ -233,7 +257,7 @@ def test_valid_goal_gets_a_collision_free_path_also_on_plan(driver, nav2, nodes)
     assert np.allclose(conv.path_from_msg(published), points)
 
 
-def test_failures_get_the_right_error_code(driver, nav2, nodes):
+def test_failures_get_the_right_error_code(driver, nav2, nodes, robot_pub):
     client = Nav2Client(driver, nav2, "a")
     codes = client.action.Result
     cases = [
@@ -252,22 +276,10 @@ def test_failures_get_the_right_error_code(driver, nav2, nodes):
     status, result = client.get_path(GOAL, START, frame="odom")
     assert result.error_code == codes.TF_ERROR and "frame" in result.error_msg
     # Once AMCL's pose arrives, use_start: false plans from it.
-    pose_pub = driver.create_publisher(PoseWithCovarianceStamped, "/a/amcl_pose",
-                                       ROBOT_POSE_QOS)
-    robot = (-0.6, 0.7)
-    msg = PoseWithCovarianceStamped()
-    msg.header.frame_id = "map"
-    msg.pose.pose.position.x, msg.pose.pose.position.y = robot
-    pose_pub.publish(msg)
-
-    def from_pose() -> bool:
-        _, res = client.get_path(GOAL)
-        return res.error_code == codes.NONE
-
-    assert spin_until(driver, from_pose, TIMEOUT), "use_start false never used the robot pose"
+    send_robot_pose(driver, client, robot_pub)
     status, result = client.get_path(GOAL)
     assert status == GoalStatus.STATUS_SUCCEEDED
-    assert_free_path(conv.path_from_msg(result.path), paper_map(), robot, GOAL)
+    assert_free_path(conv.path_from_msg(result.path), paper_map(), ROBOT, GOAL)
 
 
 def test_goal_pose_plan_path_and_the_action_share_one_planner(driver, nav2, nodes, rosout):
@@ -290,10 +302,11 @@ def test_goal_pose_plan_path_and_the_action_share_one_planner(driver, nav2, node
     assert nodes["a"].output().count("loaded model") == 1, nodes["a"].output()
 
 
-def test_obstacle_moved_onto_the_active_path_is_replanned(driver, nav2, nodes, map_a):
+def test_obstacle_moved_onto_the_active_path_is_replanned(driver, nav2, nodes, map_a,
+                                                          robot_pub):
     client = Nav2Client(driver, nav2, "a")
     plans = Plans(driver, "a")
-    robot = (-0.6, 0.7)       # the pose published on /a/amcl_pose above, latched
+    send_robot_pose(driver, client, robot_pub)
     _, result = client.get_path(GOAL)
     assert result.error_code == client.action.Result.NONE, result.error_msg
     active = conv.path_from_msg(result.path)
@@ -306,7 +319,7 @@ def test_obstacle_moved_onto_the_active_path_is_replanned(driver, nav2, nodes, m
     map_a.publish(conv.occupancy_map_to_msg(moved))
     replan = plans.wait(count + 1)
     assert replan is not None, f"no replan:\n{nodes['a'].output()[-3000:]}"
-    assert_free_path(conv.path_from_msg(replan), moved, robot, GOAL)
+    assert_free_path(conv.path_from_msg(replan), moved, ROBOT, GOAL)
     # A map that leaves the new path free: no replan; replanning off: none either.
     count = len(plans.msgs)
     map_a.publish(conv.occupancy_map_to_msg(paper_map((slice(0, 3), slice(0, 3)))))
@@ -314,6 +327,33 @@ def test_obstacle_moved_onto_the_active_path_is_replanned(driver, nav2, nodes, m
     map_a.publish(conv.occupancy_map_to_msg(moved.with_grid(np.flipud(moved.grid))))
     assert plans.wait(count + 1, timeout_s=1.5) is None
     _set(driver, "a", "replan_on_map_change", _bool(True))
+
+
+def test_replans_are_rate_limited_not_dropped(driver, nav2, nodes, map_a, robot_pub):
+    client = Nav2Client(driver, nav2, "a")
+    plans = Plans(driver, "a")
+    send_robot_pose(driver, client, robot_pub)
+    map_a.publish(conv.occupancy_map_to_msg(paper_map()))
+    _, result = client.get_path(GOAL)
+    assert result.error_code == client.action.Result.NONE, result.error_msg
+    _set(driver, "a", "replan_min_interval", _double(0.8))
+    spin_until(driver, lambda: False, 1.0)   # any replan of the earlier path, and the interval
+    count = len(plans.msgs)
+    path = conv.path_from_msg(result.path)
+    arrivals = []
+    for _ in range(2):      # two maps in a row, each blocking the path in force
+        mid = path[len(path) // 2] if len(path) > 2 else path.mean(axis=0)
+        row, col = ((mid - np.array([-1.0, -1.0])) / 0.02).astype(int)
+        moved = paper_map((slice(max(row - 5, 0), row + 5), slice(max(col - 5, 0), col + 5)))
+        map_a.publish(conv.occupancy_map_to_msg(moved))
+        got = plans.wait(len(plans.msgs) + 1)
+        assert got is not None, "a blocked path was not replanned"
+        arrivals.append(driver.get_clock().now().nanoseconds * 1e-9)
+        path = conv.path_from_msg(got)
+        assert path_is_free_m(moved, path, BLOCKING)
+    assert len(plans.msgs) == count + 2
+    assert arrivals[1] - arrivals[0] >= 0.6, arrivals   # the second waited for the interval
+    _set(driver, "a", "replan_min_interval", _double(0.0))
 
 
 # --- /b: goals waiting for a map, then Nav2's costmap ---------------------------------------
