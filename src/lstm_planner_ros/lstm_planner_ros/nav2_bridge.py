@@ -66,7 +66,11 @@ class _Pose:
 
 
 class Nav2Bridge:
-    """The node's Nav2 behaviour; create it after the node's own parameters and publishers."""
+    """The node's Nav2 behaviour.
+
+    Create it once the node's planner is loaded and before the node registers its own
+    parameter callbacks (declaring these parameters would otherwise run them).
+    """
 
     def __init__(self, node: Node, plan: PlanFn, planner: Callable[[], LearnedPlanner],
                  blocking: Callable[[], BlockingConfig],
