@@ -397,9 +397,30 @@ def test_inflated_costmap_escape_and_replanning(driver, nav2, nodes, rosout):
     status, result = client.get_path(goal, START)
     assert result.error_code == codes.NONE, result.error_msg
     assert_free_path(conv.path_from_msg(result.path), on_costmap, START, goal)
+    # goal_pose goals plan on the costmap too (from initialpose).
+    start_pub = driver.create_publisher(PoseWithCovarianceStamped, "/b/initialpose", POSE_QOS)
+    goal_pub = driver.create_publisher(PoseStamped, "/b/goal_pose", POSE_QOS)
+    assert spin_until(driver, lambda: goal_pub.get_subscription_count() > 0
+                      and start_pub.get_subscription_count() > 0, TIMEOUT)
+    start_msg = PoseWithCovarianceStamped()
+    start_msg.header.frame_id = "map"
+    start_msg.pose.pose.position.x, start_msg.pose.pose.position.y = START
+    start_pub.publish(start_msg)
+    assert rosout.wait_for("start set", TIMEOUT, name="b.planner_node")
+    count = len(plans.msgs)
+    goal_pub.publish(_pose(goal))
+    topic_plan = plans.wait(count + 1)
+    assert topic_plan is not None
+    assert_free_path(conv.path_from_msg(topic_plan), on_costmap, START, goal)
     ring = (0.0, -0.125)                           # inscribed: the footprint touches it
-    assert client.get_path(ring, START)[1].error_code == codes.GOAL_OCCUPIED
-    assert client.get_path(GOAL, ring)[1].error_code == codes.START_OCCUPIED
+    for goal_xy, start_xy, planner_id, code in (
+            (ring, START, "", codes.GOAL_OCCUPIED), (GOAL, ring, "", codes.START_OCCUPIED),
+            ((0.0, 1.5), START, "", codes.GOAL_OUTSIDE_MAP),
+            (GOAL, START, "SmacPlanner", codes.INVALID_PLANNER),
+            (GOAL, None, "", codes.TF_ERROR)):   # no robot pose on /b/amcl_pose
+        status, result = client.get_path(goal_xy, start_xy, planner_id)
+        assert (status, result.error_code) == (GoalStatus.STATUS_ABORTED, code), \
+            (goal_xy, start_xy, result.error_code, result.error_msg)
     _set(driver, "b", "allow_start_escape", _bool(True))
     status, result = client.get_path(GOAL, ring)
     assert status == GoalStatus.STATUS_SUCCEEDED, result.error_msg
