@@ -114,8 +114,9 @@ def main() -> int:
               "baseline_goal_pose_to_plan": percentiles(fresh_ms) if fresh_ms else None,
               "replans_colliding": collided, "trials_skipped": skipped,
               "maps_without_replan": missed}
-    print(f"model: {model_desc}; map: {report['map']}; params: {args.param}; replans colliding or misplaced: {collided}; "
-          f"skipped trials: {skipped}; maps without a replan: {missed}")
+    print(f"model: {model_desc}; map: {report['map']}; params: {args.param}; replans "
+          f"colliding or misplaced: {collided}; skipped trials: {skipped}; maps without a "
+          f"replan: {missed}")
     for key in ("map_to_replanned_path", "node_map_arrival_to_publish",
                 "baseline_goal_pose_to_plan"):
         row = report[key]

@@ -1,8 +1,9 @@
 """Replanning when the environment changes: when a new map makes the active path collide.
 
 The active path is the last goal's path. When a new map (or costmap) arrives, the part of it
-still ahead of the robot is checked on it with the exact rule (:mod:`lstm_planner_core.collision`); only if it now collides
-is the goal planned again, from the robot's latest pose. :class:`ReplanPolicy` makes that
+still ahead of the robot is checked on it with the exact rule of
+:mod:`lstm_planner_core.collision`; only if it now collides is the goal planned again, from
+the robot's latest pose. :class:`ReplanPolicy` makes that
 decision and rate-limits it: replans are at least ``min_interval_s`` apart, and a map that
 arrives sooner is checked once the interval has passed (the latest map then, so a burst of maps
 costs one check), which bounds the time from a map's arrival to its replan by

@@ -251,8 +251,9 @@ class Nav2Bridge:
                      "again (set it to 0)") if radius > 0.0 else ""
             topic = self._node.resolve_topic_name(self.settings.costmap_topic)
             self._node.get_logger().info(
-                f"costmap received on '{topic}': {costmap.width_cells}x{costmap.height_cells} cells; goals now plan on the "
-                f"costmap (cost >= {self.settings.costmap.blocking_cost} blocks){extra}")
+                f"costmap received on '{topic}': {costmap.width_cells}x"
+                f"{costmap.height_cells} cells; goals now plan on the costmap (cost >= "
+                f"{self.settings.costmap.blocking_cost} blocks){extra}")
         self._surface_changed(self._costmap)
 
     def _on_robot_pose(self, msg: PoseWithCovarianceStamped) -> None:
