@@ -168,3 +168,24 @@ def test_only_the_path_ahead_of_the_robot_is_checked():
     assert policy.decide(active, occ, occ.blocked(), 0.0).decision == ReplanDecision.REPLAN
     assert policy.decide(active, occ, occ.blocked(), 0.0, np.array([-0.3, 0.1])).decision \
         == ReplanDecision.STILL_FREE
+
+
+def test_escape_is_about_as_short_as_the_nearest_free_cell_centre():
+    rng = np.random.default_rng(7)
+    grid = np.zeros((80, 80), dtype=np.int8)
+    for _ in range(12):                      # random blobs
+        r, c, h, w = rng.integers(0, 70, 2).tolist() + rng.integers(3, 15, 2).tolist()
+        grid[r:r + h, c:c + w] = 100
+    occ = OccupancyMap(grid, 0.05, (0.0, 0.0), "map")
+    blocked = occ.blocked(BlockingConfig())
+    none = np.zeros_like(blocked)            # no obstacle penalty: pure distance
+    free_rc = np.argwhere(~blocked)
+    centres = occ.cell_to_world(free_rc[:, ::-1] + 0.5)
+    starts = occ.cell_to_world(np.argwhere(blocked)[:, ::-1] + rng.uniform(0.05, 0.95,
+                                                                           (blocked.sum(), 2)))
+    for start in starts[rng.choice(len(starts), 40, replace=False)]:
+        escape = find_escape(occ, blocked, none, start, EscapeConfig(max_distance_m=2.0))
+        nearest = np.hypot(*(centres - start).T).min()
+        assert escape.found
+        assert escape.length_m <= 1.09 * nearest + 1e-9, (start, escape.length_m, nearest)
+        assert not points_blocked(blocked, occ.world_to_cell(escape.path_m[-1])[None])[0]

@@ -9,13 +9,15 @@ blocked cells; the rest of the path is collision-free under the exact rule of
 :mod:`lstm_planner_core.collision` (a segment touching a blocked cell's closed square collides).
 
 The search is a Dijkstra over the 8-connected cells within ``max_distance_m`` of the start,
-from the start's cell to the nearest cell that is not blocked, whose centre (touching that cell
-only) is a free point. A step costs its length; a step into an *obstacle* cell (lethal on a
-costmap, the uninflated obstacle on a map) costs ``obstacle_penalty`` times more, so an escape
-leaves through inflation, not through a wall to its other side, unless the start is inside the
-obstacle itself. The chain of cell centres is then pulled tight: from each kept point the
-escape jumps to the farthest later point whose segment crosses no more obstacle cells than the
-chain did (checked with the exact rule). Deterministic: ties break by cell index.
+from the start's cell to the nearest cells that are not blocked, whose centres (touching that
+cell only) are free points. A step costs its length; a step into an *obstacle* cell (lethal on
+a costmap, the uninflated obstacle on a map) costs ``obstacle_penalty`` times more, so an
+escape leaves through inflation, not through a wall to its other side, unless the start is
+inside the obstacle itself. The escape is the straight segment to the nearest of those free
+centres that it reaches without touching an obstacle cell (exact rule); when there is none,
+the cheapest chain of cell centres, pulled tight (from each kept point to the farthest later
+point whose segment crosses no more obstacle cells than the chain did). Deterministic: ties
+break by cell index.
 """
 
 from __future__ import annotations
@@ -32,6 +34,8 @@ from lstm_planner_core.collision import points_blocked, segments_blocked
 from lstm_planner_core.occupancy_map import OccupancyMap
 from lstm_planner_core.planner_types import PlanResult, PlanStatus
 
+_METRIC_SLACK = 1.09
+_START_OFFSET_CELLS = 1.5
 _NEIGHBOURS = ((1, 0), (-1, 0), (0, 1), (0, -1), (1, 1), (1, -1), (-1, 1), (-1, -1))
 
 
@@ -109,13 +113,14 @@ def find_escape(occupancy: OccupancyMap, blocked: np.ndarray, obstacles: np.ndar
     start_cell = occupancy.world_to_cell(start)
     if not bool(points_blocked(blocked, start_cell[None, :])[0]):
         return Escape(EscapeStatus.NOT_NEEDED)
-    chain = _dijkstra(blocked, obstacles, start_cell, config.max_distance_m
-                      / occupancy.resolution_m, config.obstacle_penalty)
+    chain, free_cells = _search(blocked, obstacles, start_cell, config.max_distance_m
+                                / occupancy.resolution_m, config.obstacle_penalty)
     if chain is None:
         return Escape(EscapeStatus.NO_FREE_SPACE)
-    centres = np.asarray(chain, dtype=np.float64) + 0.5      # (col, row) cell centres
-    points = np.vstack([start_cell[None, :], centres])
-    tight = _pull_tight(obstacles, points)
+    tight = _straight_escape(obstacles, start_cell, free_cells)
+    if tight is None:
+        centres = np.asarray(chain, dtype=np.float64) + 0.5      # (col, row) cell centres
+        tight = _pull_tight(obstacles, np.vstack([start_cell[None, :], centres]))
     path_m = occupancy.cell_to_world(tight)
     path_m[0] = start
     length = float(np.hypot(*np.diff(path_m, axis=0).T).sum())
@@ -123,9 +128,16 @@ def find_escape(occupancy: OccupancyMap, blocked: np.ndarray, obstacles: np.ndar
     return Escape(EscapeStatus.FOUND, path_m, length, crosses)
 
 
-def _dijkstra(blocked: np.ndarray, obstacles: np.ndarray, start_cell: np.ndarray,
-              reach_cells: float, penalty: float) -> list[tuple[int, int]] | None:
-    """Cells ``(col, row)`` from the start's cell to the nearest free cell, or None."""
+def _search(blocked: np.ndarray, obstacles: np.ndarray, start_cell: np.ndarray,
+            reach_cells: float, penalty: float
+            ) -> tuple[list[tuple[int, int]] | None, list[tuple[int, int]]]:
+    """Dijkstra from the start's cell over blocked cells.
+
+    Returns:
+        the cells ``(col, row)`` to the cheapest free cell (None when there is none within
+        reach), and every free cell reached at a cost close to it (the candidates of a
+        straight escape).
+    """
     rows, cols = blocked.shape
     c0 = min(int(math.floor(start_cell[0])), cols - 1)
     r0 = min(int(math.floor(start_cell[1])), rows - 1)
@@ -134,15 +146,27 @@ def _dijkstra(blocked: np.ndarray, obstacles: np.ndarray, start_cell: np.ndarray
     parent: dict[tuple[int, int], tuple[int, int]] = {}
     heap: list[tuple[float, int, int]] = [(0.0, r0, c0)]
     reach2 = reach_cells * reach_cells
+    first: list[tuple[int, int]] | None = None
+    bound = math.inf
+    free: list[tuple[int, int]] = []
     while heap:
         cost, r, c = heapq.heappop(heap)
+        if cost > bound:
+            break
         if cost > best.get((c, r), math.inf):
             continue
         if not blocked[r, c]:
-            chain = [(c, r)]
-            while chain[-1] in parent:
-                chain.append(parent[chain[-1]])
-            return chain[::-1][1:] if len(chain) > 1 else chain
+            free.append((c, r))
+            if first is None:
+                chain = [(c, r)]
+                while chain[-1] in parent:
+                    chain.append(parent[chain[-1]])
+                first = chain[::-1][1:] if len(chain) > 1 else chain
+                # 8-connected steps overestimate straight lengths by < 8.3%, and the start
+                # lies up to 0.71 cells off its cell's centre: nearer free cells cost at most
+                # this much.
+                bound = cost * _METRIC_SLACK + _START_OFFSET_CELLS
+            continue                     # free space is not searched through
         for dc, dr in _NEIGHBOURS:
             nc, nr = c + dc, r + dr
             if not (0 <= nc < cols and 0 <= nr < rows):
@@ -155,7 +179,26 @@ def _dijkstra(blocked: np.ndarray, obstacles: np.ndarray, start_cell: np.ndarray
                 best[(nc, nr)] = new
                 parent[(nc, nr)] = (c, r)
                 heapq.heappush(heap, (new, nr, nc))
-    return None
+    return first, free
+
+
+def _straight_escape(obstacles: np.ndarray, start_cell: np.ndarray,
+                     free_cells: list[tuple[int, int]]) -> np.ndarray | None:
+    """``[start, centre]`` to the nearest candidate centre reachable in a straight line that
+    touches no obstacle cell (any straight line when the start is in an obstacle itself), or
+    None when there is none."""
+    if not free_cells:
+        return None
+    centres = np.asarray(free_cells, dtype=np.float64) + 0.5
+    order = np.argsort(np.hypot(*(centres - start_cell).T), kind="stable")
+    centres = centres[order]
+    if bool(points_blocked(obstacles, start_cell[None, :])[0]):
+        return np.vstack([start_cell, centres[0]])
+    hits = segments_blocked(obstacles, np.repeat(start_cell[None, :], len(centres), axis=0),
+                            centres)
+    if hits.all():
+        return None
+    return np.vstack([start_cell, centres[int(np.argmin(hits))]])
 
 
 def _pull_tight(obstacles: np.ndarray, points: np.ndarray) -> np.ndarray:
