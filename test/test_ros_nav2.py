@@ -37,7 +37,7 @@ from lstm_planner_ros import conversions as conv
 from lstm_planner_ros.harness import (NodeProcess, RosoutWatcher, installed_executable,
                                       spin_until, write_tiny_model)
 from lstm_planner_ros.qos import MAP_QOS, PLAN_QOS, POSE_QOS, ROBOT_POSE_QOS
-from test_start_escape import inflated_costmap
+from test_nav2_core import inflated_costmap
 
 ROOT = Path(__file__).resolve().parents[1]
 INSTALL = ROOT / "install"

@@ -8,7 +8,7 @@ from lstm_planner_core.collision import path_is_free_m, points_blocked, segments
 from lstm_planner_core.costmap import (CostmapConfig, lethal_cells, obstacle_cells,
                                        planning_map_from_costmap)
 from lstm_planner_core.occupancy_map import BlockingConfig, MapError, OccupancyMap
-from lstm_planner_core.planner_types import PathSource, PlanResult, PlanStatus
+from lstm_planner_core.planner_types import PlanResult, PlanStatus
 from lstm_planner_core.replanning import (ActivePath, ReplanConfig, ReplanDecision,
                                           ReplanPolicy, remaining_path)
 from lstm_planner_core.start_escape import (EscapeConfig, EscapeStatus, find_escape,
@@ -96,19 +96,13 @@ def test_escape_on_a_map_leaves_through_the_inflation_not_through_the_wall():
     assert escape.path_m[-1][0] > start[0]   # out to the right, not across the wall
 
 
-def _straight_planner(occ: OccupancyMap, blocking: BlockingConfig):
-    """A planner that returns the straight segment when it is free (enough for these tests)."""
-    blocked = occ.blocked(blocking)
+def _learned_planner():
+    """The real planner over an untrained tiny model (its repair makes the paths valid)."""
+    from lstm_planner_core.planner import LearnedPlanner, NetworkProposer, PlannerConfig
 
-    def plan(start, goal) -> PlanResult:
-        start, goal = np.asarray(start, float), np.asarray(goal, float)
-        if points_blocked(blocked, occ.world_to_cell(start)[None])[0]:
-            return PlanResult(PlanStatus.START_OCCUPIED, message="start occupied")
-        path = np.vstack([start, goal])
-        if path_is_free_m(occ, path, blocking):
-            return PlanResult(PlanStatus.SUCCESS, path, PathSource.NETWORK, 1e-3)
-        return PlanResult(PlanStatus.NO_VALID_PATH, message="blocked")
-    return plan
+    from lstm_fixtures import random_model
+    config = PlannerConfig()
+    return LearnedPlanner(NetworkProposer(random_model(), config), config)
 
 
 def test_plan_with_escape_joins_escape_and_path_and_is_off_by_default():
@@ -116,7 +110,10 @@ def test_plan_with_escape_joins_escape_and_path_and_is_off_by_default():
     occ = planning_map_from_costmap(costmap)
     blocking = BlockingConfig()
     blocked = occ.blocked(blocking)
-    plan = _straight_planner(occ, blocking)
+    planner = _learned_planner()
+
+    def plan(start, goal) -> PlanResult:
+        return planner.plan(occ, start, goal)
     start, goal = np.array([0.0, -0.125]), np.array([0.0, -0.8])
     off = plan_with_escape(plan, occ, blocked, lethal_cells(costmap), start, goal,
                            EscapeConfig())
