@@ -447,15 +447,27 @@ def test_inflated_costmap_escape_and_replanning(driver, nav2, nodes, rosout):
     assert_free_path(conv.path_from_msg(replan), planning_map_from_costmap(moved), START, goal)
 
 
-def test_invalid_nav2_parameter_refuses_to_start(tmp_path):
+def test_without_nav2_msgs_the_node_says_so_and_invalid_nav2_parameters_refuse(tmp_path):
     model = write_tiny_model(tmp_path / "model")
-    proc = NodeProcess(installed_executable(INSTALL, "planner_node"),
-                       ["--ros-args", "-r", "__node:=refusing_nav2", "-p", f"model_path:={model}",
-                        "-p", "costmap_blocking_cost:=0"], tmp_path / "refusing.log")
+    exe = installed_executable(INSTALL, "planner_node")
+    # This process's environment has no nav2_msgs on its paths (only sys.path has it).
+    plain = NodeProcess(exe, ["--ros-args", "-r", "__node:=plain_node", "-p",
+                              f"model_path:={model}"], tmp_path / "plain.log")
+    refusing = NodeProcess(exe, ["--ros-args", "-r", "__node:=refusing_nav2", "-p",
+                                 f"model_path:={model}", "-p", "costmap_blocking_cost:=0"],
+                           tmp_path / "refusing.log")
     try:
-        status = proc.wait_exit(60.0)
-        out = proc.output()
+        status = refusing.wait_exit(60.0)
+        out = refusing.output()
         assert status == 1, out
         assert "not starting" in out and "costmap_blocking_cost" in out, out
+        deadline = 60.0
+        while "ready:" not in plain.output() and deadline > 0 and plain.proc.poll() is None:
+            plain.wait_exit(0.2)
+            deadline -= 0.2
+        out = plain.output()
+        assert "compute_path_to_pose not served: nav2_msgs is not importable" in out, out
+        assert "ready:" in out, out
     finally:
-        proc.close()
+        refusing.close()
+        assert plain.close() == 0, plain.output()
