@@ -329,8 +329,8 @@ class Nav2Bridge:
 
     def _check_replan(self) -> None:
         surface = self._surface()
-        if surface is None:
-            return
+        if surface is None or self._active is None or not self._policy.config.enabled:
+            return                       # nothing to check: skip the blocked mask
         occupancy = surface.occupancy
         blocked = occupancy.blocked(self._blocking())
         robot = self._pose.xy if self._pose is not None and self._active is not None \
