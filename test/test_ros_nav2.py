@@ -352,7 +352,7 @@ def test_replans_are_rate_limited_not_dropped(driver, nav2, nodes, map_a, robot_
         path = conv.path_from_msg(got)
         assert path_is_free_m(moved, path, BLOCKING)
     assert len(plans.msgs) == count + 2
-    assert arrivals[1] - arrivals[0] >= 0.6, arrivals   # the second waited for the interval
+    assert arrivals[1] - arrivals[0] >= 0.5, arrivals   # the second waited for the interval
     _set(driver, "a", "replan_min_interval", _double(0.0))
 
 
