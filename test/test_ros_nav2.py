@@ -22,7 +22,7 @@ import rclpy
 from action_msgs.msg import GoalStatus
 from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped
 from lstm_planner_core.collision import path_is_free_m
-from lstm_planner_core.costmap import planning_map_from_costmap
+from lstm_planner_core.costmap import CostmapConfig, planning_map_from_costmap
 from lstm_planner_core.occupancy_map import BlockingConfig, OccupancyMap
 from lstm_planner_msgs.srv import PlanPath
 from nav_msgs.msg import OccupancyGrid, Path as PathMsg
@@ -167,6 +167,10 @@ def _set(driver: Node, ns: str, name: str, value: ParameterValue) -> None:
 
 def _bool(v: bool) -> ParameterValue:
     return ParameterValue(type=ParameterType.PARAMETER_BOOL, bool_value=v)
+
+
+def _int(v: int) -> ParameterValue:
+    return ParameterValue(type=ParameterType.PARAMETER_INTEGER, integer_value=v)
 
 
 def _double(v: float) -> ParameterValue:
@@ -421,6 +425,14 @@ def test_inflated_costmap_escape_and_replanning(driver, nav2, nodes, rosout):
         status, result = client.get_path(goal_xy, start_xy, planner_id)
         assert (status, result.error_code) == (GoalStatus.STATUS_ABORTED, code), \
             (goal_xy, start_xy, result.error_code, result.error_msg)
+    # Only lethal cells block: the inscribed ring is a goal now.
+    _set(driver, "b", "costmap_blocking_cost", _int(100))
+    status, result = client.get_path(ring, START)
+    assert result.error_code == codes.NONE, result.error_msg
+    assert_free_path(conv.path_from_msg(result.path),
+                     planning_map_from_costmap(costmap, CostmapConfig(blocking_cost=100)),
+                     START, ring)
+    _set(driver, "b", "costmap_blocking_cost", _int(99))
     _set(driver, "b", "allow_start_escape", _bool(True))
     status, result = client.get_path(GOAL, ring)
     assert status == GoalStatus.STATUS_SUCCEEDED, result.error_msg

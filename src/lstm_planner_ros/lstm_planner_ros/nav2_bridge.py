@@ -132,8 +132,15 @@ class Nav2Bridge:
 
     def _apply_parameters(self, params: list[Parameter]) -> None:
         del params
+        previous = self.settings.costmap
         self.settings = nav2_settings_from_values(self._values())
         self._policy.config = self.settings.replan
+        raw = self._costmap.costmap if self._costmap is not None else None
+        if self.settings.costmap != previous and raw is not None:
+            # The latest costmap under the new blocking cost (then checked like a new one).
+            self._costmap = _Surface(planning_map_from_costmap(raw, self.settings.costmap),
+                                     "costmap", raw, time.perf_counter())
+            self._surface_changed(self._costmap)
 
     # --- the action ----------------------------------------------------------------------
 
