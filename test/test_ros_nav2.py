@@ -187,6 +187,23 @@ class Plans:
                                               PLAN_QOS)
         assert spin_until(driver, lambda: self.sub.get_publisher_count() > 0, TIMEOUT)
 
+    def wait_other(self, count: int, old: np.ndarray) -> PathMsg | None:
+        """The first path after the first ``count`` that differs from ``old``.
+
+        An action result is also published on ``plan`` and may reach this subscriber after
+        the result reached the client; the same query gives the same path, so a late copy of
+        ``old`` is skipped rather than counted.
+        """
+        def other() -> PathMsg | None:
+            for msg in self.msgs[count:]:
+                points = conv.path_from_msg(msg)
+                if points.shape != old.shape or not np.allclose(points, old):
+                    return msg
+            return None
+
+        spin_until(self.driver, lambda: other() is not None, TIMEOUT)
+        return other()
+
     def wait(self, count: int, timeout_s: float = TIMEOUT) -> PathMsg | None:
         spin_until(self.driver, lambda: len(self.msgs) >= count, timeout_s)
         return self.msgs[count - 1] if len(self.msgs) >= count else None
@@ -288,6 +305,7 @@ def test_failures_get_the_right_error_code(driver, nav2, nodes, robot_pub):
 
 def test_goal_pose_plan_path_and_the_action_share_one_planner(driver, nav2, nodes, rosout):
     client = Nav2Client(driver, nav2, "a")
+    plans = Plans(driver, "a")
     _, result = client.get_path(GOAL, START)
     assert result.error_code == client.action.Result.NONE
     service = driver.create_client(PlanPath, "/a/plan_path")
@@ -297,11 +315,13 @@ def test_goal_pose_plan_path_and_the_action_share_one_planner(driver, nav2, node
     future = service.call_async(req)
     assert spin_until(driver, future.done, TIMEOUT)
     assert future.result().error_code == PlanPath.Response.NONE
-    plans = Plans(driver, "a")
+    count = len(plans.msgs)
     goal_pub = driver.create_publisher(PoseStamped, "/a/goal_pose", POSE_QOS)
     assert spin_until(driver, lambda: goal_pub.get_subscription_count() > 0, TIMEOUT)
+    since = rosout.mark()
     goal_pub.publish(_pose(GOAL))
-    assert plans.wait(1) is not None
+    assert rosout.wait_for("plan published", TIMEOUT, since, "a.planner_node")
+    assert plans.wait(count + 1) is not None
     # The same three answers from one process that loaded the model once.
     assert nodes["a"].output().count("loaded model") == 1, nodes["a"].output()
 
@@ -321,7 +341,7 @@ def test_obstacle_moved_onto_the_active_path_is_replanned(driver, nav2, nodes, m
     moved = paper_map((slice(max(row - 6, 0), row + 6), slice(max(col - 6, 0), col + 6)))
     assert not path_is_free_m(moved, active, BLOCKING)
     map_a.publish(conv.occupancy_map_to_msg(moved))
-    replan = plans.wait(count + 1)
+    replan = plans.wait_other(count, active)
     assert replan is not None, f"no replan:\n{nodes['a'].output()[-3000:]}"
     assert_free_path(conv.path_from_msg(replan), moved, ROBOT, GOAL)
     # A map that leaves the new path free: no replan; replanning off: none either.
@@ -411,9 +431,11 @@ def test_inflated_costmap_escape_and_replanning(driver, nav2, nodes, rosout):
     start_msg.pose.pose.position.x, start_msg.pose.pose.position.y = START
     start_pub.publish(start_msg)
     assert rosout.wait_for("start set", TIMEOUT, name="b.planner_node")
+    since = rosout.mark()
     count = len(plans.msgs)
     goal_pub.publish(_pose(goal))
-    topic_plan = plans.wait(count + 1)
+    assert rosout.wait_for("plan published", TIMEOUT, since, "b.planner_node")
+    topic_plan = plans.wait(count + 1)   # that plan, or a late copy of the action's: the same
     assert topic_plan is not None
     assert_free_path(conv.path_from_msg(topic_plan), on_costmap, START, goal)
     ring = (0.0, -0.125)                           # inscribed: the footprint touches it
@@ -454,7 +476,7 @@ def test_inflated_costmap_escape_and_replanning(driver, nav2, nodes, rosout):
     moved = costmap.with_grid(grid)
     assert not path_is_free_m(planning_map_from_costmap(moved), active, BLOCKING)
     pub.publish(conv.occupancy_map_to_msg(moved))
-    replan = plans.wait(count + 1)
+    replan = plans.wait_other(count, active)
     assert replan is not None, f"no replan:\n{nodes['b'].output()[-3000:]}"
     assert_free_path(conv.path_from_msg(replan), planning_map_from_costmap(moved), START, goal)
 
