@@ -45,6 +45,8 @@ START = (-0.75, 0.75)
 GOAL = (0.8, -0.8)
 BLOCKING = BlockingConfig()
 TIMEOUT = 20.0
+# /b serves the action under another name (the action_name parameter; -r does not rename it).
+ACTIONS = {"a": "/a/compute_path_to_pose", "b": "/b/lstm/compute_path_to_pose"}
 
 
 def paper_map(block: tuple[slice, slice] = (slice(35, 65), slice(35, 65))) -> OccupancyMap:
@@ -93,12 +95,13 @@ def nodes(driver: Node, map_a, nav2, tmp_path_factory) -> Iterator[dict[str, Nod
         ns: NodeProcess(exe, ["--ros-args", "-r", f"__ns:=/{ns}", "-p", f"model_path:={model}",
                               *extra], logs / f"{ns}.log", env=env)
         for ns, extra in (("a", ["-p", "replan_min_interval:=0.0"]),
-                          ("b", ["-p", "map_wait_timeout:=60.0"]))}
+                          ("b", ["-p", "map_wait_timeout:=60.0",
+                                 "-p", "action_name:=lstm/compute_path_to_pose"]))}
     try:
         for ns, proc in procs.items():
-            client = ActionClient(driver, nav2.ComputePathToPose, f"/{ns}/compute_path_to_pose")
+            client = ActionClient(driver, nav2.ComputePathToPose, ACTIONS[ns])
             if not client.wait_for_server(timeout_sec=90.0):
-                pytest.fail(f"/{ns}/compute_path_to_pose never came up:\n{proc.output()}")
+                pytest.fail(f"{ACTIONS[ns]} never came up:\n{proc.output()}")
             client.destroy()
         yield procs
     finally:
@@ -113,7 +116,7 @@ class Nav2Client:
     def __init__(self, driver: Node, nav2: Any, ns: str) -> None:
         self.driver = driver
         self.action = nav2.ComputePathToPose
-        self.client = ActionClient(driver, self.action, f"/{ns}/compute_path_to_pose")
+        self.client = ActionClient(driver, self.action, ACTIONS[ns])
         assert self.client.wait_for_server(timeout_sec=TIMEOUT)
 
     def goal(self, goal_xy, start_xy=None, planner_id: str = "", frame: str = "map") -> Any:

@@ -44,6 +44,9 @@ planner_node:
     # Serve nav2_msgs/action/ComputePathToPose on compute_path_to_pose when nav2_msgs is
     # importable (a log line says when it is not). Read at start-up only.
     nav2_action_server: true
+    # The action's name (relative: in the node's namespace). A -r remap does not rename an
+    # action in Jazzy's rclpy: set this. Read at start-up only.
+    action_name: "compute_path_to_pose"
     # The planner_id goals may name (Nav2's default behaviour trees ask for GridBased); an
     # empty planner_id is accepted too, any other is INVALID_PLANNER.
     planner_id: "GridBased"

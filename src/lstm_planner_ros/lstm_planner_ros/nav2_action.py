@@ -78,14 +78,16 @@ class _Outcome(enum.Enum):
 class ComputePathToPoseServer:
     """Serves ``compute_path_to_pose`` on a node, planning through a :class:`PlanningBackend`."""
 
-    def __init__(self, node: Node, action_type: type, backend: PlanningBackend) -> None:
+    def __init__(self, node: Node, action_type: type, backend: PlanningBackend,
+                 name: str = ACTION_NAME) -> None:
         self._node = node
+        self._name = name
         self._type = action_type
         self._backend = backend
         self._waiting: ServerGoalHandle | None = None
         self._timer: Timer | None = None
         self._latest: bytes | None = None      # uuid of the newest accepted goal
-        self._server = ActionServer(node, action_type, ACTION_NAME,
+        self._server = ActionServer(node, action_type, name,
                                     execute_callback=self._unexpected_execute,
                                     goal_callback=self._on_goal,
                                     handle_accepted_callback=self._on_accepted,
@@ -93,8 +95,12 @@ class ComputePathToPoseServer:
 
     @property
     def name(self) -> str:
-        """The resolved action name."""
-        return self._node.resolve_service_name(ACTION_NAME)
+        """The action's full name (the node's namespace applied; rcl applies no remap rules
+        to action names, so resolve_service_name would report a name it is not served on)."""
+        if self._name.startswith("/"):
+            return self._name
+        namespace = self._node.get_namespace().rstrip("/")
+        return f"{namespace}/{self._name}"
 
     # --- goal life cycle -----------------------------------------------------------------
 
@@ -115,7 +121,7 @@ class ComputePathToPoseServer:
         timeout = self._backend.map_wait_timeout_s()
         self._waiting = handle
         self._node.get_logger().info(
-            f"{ACTION_NAME}: no map or costmap yet; the goal waits up to {timeout:g} s")
+            f"{self._name}: no map or costmap yet; the goal waits up to {timeout:g} s")
         self._timer = self._node.create_timer(max(timeout, 1e-3), self._on_wait_timeout)
 
     def _on_cancel(self, handle: ServerGoalHandle) -> CancelResponse:
@@ -199,13 +205,13 @@ class ComputePathToPoseServer:
         """One log line per finished goal."""
         logger = self._node.get_logger()
         if canceled:
-            logger.info(f"{ACTION_NAME}: goal canceled")
+            logger.info(f"{self._name}: goal canceled")
         elif code == self._type.Result.NONE:
             note = f" ({message})" if message else ""
-            logger.info(f"{ACTION_NAME}: path of {poses} poses in "
+            logger.info(f"{self._name}: path of {poses} poses in "
                         f"{1e3 * planning_time_s:.1f} ms{note}")
         else:
-            logger.warning(f"{ACTION_NAME} failed "
+            logger.warning(f"{self._name} failed "
                            f"[{conv.nav2_status_name(code, self._type.Result)}]: {message}")
 
 

@@ -156,7 +156,8 @@ class Nav2Bridge:
                         "Jazzy install: apt install ros-jazzy-nav2-msgs); goal_pose, plan_path "
                         "and replanning work without it")
             return None
-        server = ComputePathToPoseServer(self._node, ComputePathToPose, self)
+        server = ComputePathToPoseServer(self._node, ComputePathToPose, self,
+                                         self.settings.action_name)
         logger.info(f"serving {server.name} (nav2_msgs/action/ComputePathToPose) as planner_id "
                     f"'{self.settings.planner_id}'")
         return server

@@ -27,6 +27,10 @@ NAV2_PARAMETERS: tuple[ParameterSpec, ...] = (
     ParameterSpec("nav2_action_server", ParameterType.PARAMETER_BOOL,
                   "Serve the Nav2 action compute_path_to_pose (nav2_msgs/action/"
                   "ComputePathToPose) when nav2_msgs is importable.", read_only=True),
+    ParameterSpec("action_name", ParameterType.PARAMETER_STRING,
+                  "Name of the ComputePathToPose action server (relative names are in the "
+                  "node's namespace). A -r remap rule does not rename an action in Jazzy's "
+                  "rclpy: set this instead.", read_only=True),
     ParameterSpec("planner_id", ParameterType.PARAMETER_STRING,
                   "The planner_id this node answers to on compute_path_to_pose; an empty "
                   "planner_id in a goal is accepted too, any other is INVALID_PLANNER."),
@@ -71,6 +75,7 @@ class Nav2Settings:
 
     Attributes:
         action_server: serve compute_path_to_pose (when nav2_msgs is importable).
+        action_name: the action server's name.
         planner_id: the id goals may name ("" is accepted too).
         map_wait_timeout_s: how long a goal waits for a first map.
         robot_pose_topic: topic of the robot's pose.
@@ -82,6 +87,7 @@ class Nav2Settings:
     """
 
     action_server: bool = True
+    action_name: str = "compute_path_to_pose"
     planner_id: str = DEFAULT_PLANNER_ID
     map_wait_timeout_s: float = 1.0
     robot_pose_topic: str = "amcl_pose"
@@ -97,6 +103,7 @@ def nav2_default_values() -> dict[str, Any]:
     s = Nav2Settings()
     return {
         "nav2_action_server": s.action_server,
+        "action_name": s.action_name,
         "planner_id": s.planner_id,
         "map_wait_timeout": float(s.map_wait_timeout_s),
         "robot_pose_topic": s.robot_pose_topic,
@@ -134,8 +141,11 @@ def nav2_settings_from_values(values: Mapping[str, Any]) -> Nav2Settings:
     pose_topic = str(values["robot_pose_topic"]).strip()
     if not pose_topic:
         raise ValueError("robot_pose_topic must not be empty")
+    action_name = str(values["action_name"]).strip()
+    if not action_name:
+        raise ValueError("action_name must not be empty")
     return Nav2Settings(
-        action_server=bool(values["nav2_action_server"]),
+        action_server=bool(values["nav2_action_server"]), action_name=action_name,
         planner_id=str(values["planner_id"]).strip(),
         map_wait_timeout_s=wait, robot_pose_topic=pose_topic,
         costmap_topic=str(values["costmap_topic"]).strip(),
