@@ -5,12 +5,17 @@ Loading follows nav2_map_server: a pixel p in 0..255 has occupancy ``(255 - p) /
 < free_thresh is 0, anything else unknown (-1); ``scale`` maps the band between the thresholds
 linearly onto 0..99; ``raw`` stores the grid values themselves. Image row 0 is the top of the
 map (largest y), so rows are flipped into the grid (row 0 = smallest y).
+
+Loading checks the map against :class:`~lstm_planner_core.map_limits.MapLimits` before the
+image is decoded (its size is read from the header), so a huge or degenerate map file is
+refused with a :class:`MapError` naming the limit, never decoded into gigabytes.
 """
 
 from __future__ import annotations
 
 import math
 import os
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -18,6 +23,7 @@ import numpy as np
 import yaml
 from PIL import Image
 
+from lstm_planner_core.map_limits import MapLimits
 from lstm_planner_core.occupancy_map import MapError, OccupancyMap
 
 TRINARY_FREE = 254
@@ -52,52 +58,95 @@ class MapFileConfig:
             raise MapError(f"image_format must be 'pgm' or 'png', got {self.image_format!r}")
 
 
-def load_map(yaml_path: str | os.PathLike) -> OccupancyMap:
+def load_map(yaml_path: str | os.PathLike, limits: MapLimits = MapLimits()) -> OccupancyMap:
     """Load a map_server YAML file and its image into an :class:`OccupancyMap`.
 
+    Args:
+        yaml_path: the map's YAML file.
+        limits: size, resolution and extent the map must keep to (checked before decoding).
+
     Raises:
-        MapError: the file is missing, unreadable or not a valid map description.
+        MapError: the file is missing, unreadable, not a valid map description, or outside
+            ``limits`` (:class:`~lstm_planner_core.map_limits.MapLimitError`).
     """
     path = Path(yaml_path)
-    try:
-        with open(path, encoding="utf-8") as f:
-            meta = yaml.safe_load(f)
-    except OSError as exc:
-        raise MapError(f"cannot read map file {path}: {exc.strerror or exc}") from exc
-    except yaml.YAMLError as exc:
-        raise MapError(f"map file {path} is not valid YAML: {exc}") from exc
-    if not isinstance(meta, dict):
-        raise MapError(f"map file {path} must hold a YAML mapping")
-    for key in ("image", "resolution", "origin"):
-        if key not in meta:
-            raise MapError(f"map file {path} lacks the required key '{key}'")
+    meta = _read_meta(path)
     try:
         resolution = float(meta["resolution"])
         origin = [float(v) for v in meta["origin"]]
         negate = int(meta.get("negate", 0))
         occupied_thresh = float(meta.get("occupied_thresh", 0.65))
         free_thresh = float(meta.get("free_thresh", 0.25))
-    except (TypeError, ValueError) as exc:
+    except (TypeError, ValueError, OverflowError) as exc:
         raise MapError(f"map file {path} has a malformed value: {exc}") from exc
     mode = str(meta.get("mode", "trinary"))
     if len(origin) != 3:
         raise MapError(f"map file {path}: origin must be [x, y, yaw], got {meta['origin']}")
     if not math.isclose(origin[2], 0.0, abs_tol=1e-9):
         raise MapError(f"map file {path}: origin yaw {origin[2]} is not supported (must be 0)")
+    if not (0.0 <= free_thresh <= occupied_thresh <= 1.0):
+        raise MapError(f"map file {path}: need 0 <= free_thresh <= occupied_thresh <= 1, got "
+                       f"{free_thresh} and {occupied_thresh}")
+    if mode == "scale" and free_thresh == occupied_thresh:
+        raise MapError(f"map file {path}: scale mode needs free_thresh < occupied_thresh")
+    if not isinstance(meta["image"], str) or not meta["image"]:
+        raise MapError(f"map file {path}: image must be a file name, got {meta['image']!r}")
     image_path = Path(meta["image"])
     if not image_path.is_absolute():
         image_path = path.parent / image_path
+    pixels, alpha = _read_image(image_path, path, limits, resolution, (origin[0], origin[1]))
+    grid = _pixels_to_grid(pixels, alpha, mode, negate, occupied_thresh, free_thresh)
+    return OccupancyMap(np.flipud(grid), resolution, (origin[0], origin[1]),
+                        frame_id=str(meta.get("frame_id", "map")))
+
+
+def _read_meta(path: Path) -> dict:
+    """The YAML mapping of a map file, with its required keys."""
     try:
-        with Image.open(image_path) as img:
+        with open(path, encoding="utf-8") as f:
+            meta = yaml.safe_load(f)
+    except OSError as exc:
+        raise MapError(f"cannot read map file {path}: {exc.strerror or exc}") from exc
+    except (yaml.YAMLError, UnicodeDecodeError, RecursionError) as exc:
+        reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise MapError(f"map file {path} is not valid YAML: {reason}") from exc
+    if not isinstance(meta, dict):
+        raise MapError(f"map file {path} must hold a YAML mapping")
+    for key in ("image", "resolution", "origin"):
+        if key not in meta:
+            raise MapError(f"map file {path} lacks the required key '{key}'")
+    return meta
+
+
+def _read_image(image_path: Path, yaml_path: Path, limits: MapLimits, resolution_m: float,
+                origin_xy_m: tuple[float, float]) -> tuple[np.ndarray, np.ndarray | None]:
+    """Grey pixels float64 ``[rows, cols]`` (and the alpha channel, if any) of a map image,
+    checked against ``limits`` from its header before it is decoded."""
+    try:
+        with warnings.catch_warnings():
+            # The limits below decide what is too large, not PIL's bomb warning.
+            warnings.simplefilter("ignore", Image.DecompressionBombWarning)
+            img_file = Image.open(image_path)
+    except Image.DecompressionBombError as exc:
+        raise MapError(f"map image {image_path} is too large: {exc}") from exc
+    except (OSError, ValueError, SyntaxError) as exc:
+        raise MapError(f"cannot read map image {image_path}: "
+                       f"{getattr(exc, 'strerror', None) or exc}") from exc
+    with img_file as img:
+        width, height = img.size
+        try:
+            limits.check(width, height, resolution_m, origin_xy_m)
+        except MapError as exc:
+            raise type(exc)(f"map {yaml_path}: {exc}") from exc
+        try:
             img.load()
             has_alpha = img.mode in ("RGBA", "LA")
             alpha = np.asarray(img.getchannel("A")) if has_alpha else None
             pixels = np.asarray(img.convert("L"), dtype=np.float64)
-    except (OSError, ValueError) as exc:
-        raise MapError(f"cannot read map image {image_path}: {exc}") from exc
-    grid = _pixels_to_grid(pixels, alpha, mode, negate, occupied_thresh, free_thresh)
-    return OccupancyMap(np.flipud(grid), resolution, (origin[0], origin[1]),
-                        frame_id=str(meta.get("frame_id", "map")))
+        except Exception as exc:  # noqa: BLE001 - PIL's decoders raise many types on bad data
+            raise MapError(f"cannot decode map image {image_path}: "
+                           f"{type(exc).__name__}: {exc}") from exc
+    return pixels, alpha
 
 
 def _pixels_to_grid(pixels: np.ndarray, alpha: np.ndarray | None, mode: str, negate: int,

@@ -40,3 +40,10 @@ planner_node:
     # initialpose are refused.
     use_default_start: true
     default_start: [-0.75, 0.75]
+    # Maps (on `map` or in a plan_path request) with more cells than this (width * height) are
+    # refused with INVALID_MAP before they are copied (default 4096 * 4096); so are
+    # resolutions below 1 mm/cell and maps reaching beyond 1e7 m.
+    max_map_cells: 16777216
+    # plan_path calls waiting or being planned at once at most; one beyond it is answered at
+    # once with OVERLOADED. Sizes the executor (this + 4 threads). Read at start-up only.
+    max_queued_requests: 32

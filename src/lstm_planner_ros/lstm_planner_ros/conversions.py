@@ -21,6 +21,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from builtin_interfaces.msg import Duration, Time
 from geometry_msgs.msg import Pose, PoseStamped, PoseWithCovarianceStamped, Quaternion
+from lstm_planner_core.map_limits import MapLimits
 from lstm_planner_core.occupancy_map import MapError, OccupancyMap
 from lstm_planner_core.planner_types import PlanResult, PlanStatus
 from lstm_planner_msgs.action import BuildDataset
@@ -47,19 +48,32 @@ class ConversionError(ValueError):
 
 # --- maps ----------------------------------------------------------------------------------
 
-def occupancy_map_from_msg(msg: OccupancyGrid) -> OccupancyMap:
+def occupancy_map_from_msg(msg: OccupancyGrid,
+                           limits: MapLimits | None = None) -> OccupancyMap:
     """The core map of an OccupancyGrid, validated.
 
+    Args:
+        msg: the message.
+        limits: size, resolution and extent limits, checked before the grid is copied
+            (None: the defaults of :class:`MapLimits`).
+
     Raises:
-        ConversionError (code INVALID_MAP): empty grid, ``len(data) != width * height``,
-            non-finite or non-positive resolution, non-finite origin, an origin with non-zero
-            yaw (or roll/pitch, or a non-unit quaternion), or values outside -1..100.
+        ConversionError (code INVALID_MAP): empty grid, more cells than the limits allow,
+            ``len(data) != width * height``, non-finite or non-positive resolution or one
+            outside the limits, non-finite origin or an extent beyond the limits, an origin
+            with non-zero yaw (or roll/pitch, or a non-unit quaternion), or values outside
+            -1..100.
     """
     info = msg.info
     width, height = int(info.width), int(info.height)
     code = PlanPath.Response.INVALID_MAP
+    limits = limits if limits is not None else MapLimits()
     if width <= 0 or height <= 0:
         raise ConversionError(f"map is empty ({width}x{height} cells)", code)
+    try:
+        limits.check_size(width, height)
+    except MapError as exc:
+        raise ConversionError(str(exc), code) from exc
     if len(msg.data) != width * height:
         raise ConversionError(
             f"map data has {len(msg.data)} cells but width*height = {width}*{height} = "
@@ -75,6 +89,10 @@ def occupancy_map_from_msg(msg: OccupancyGrid) -> OccupancyMap:
     ox, oy = float(origin.position.x), float(origin.position.y)
     if not (math.isfinite(ox) and math.isfinite(oy)):
         raise ConversionError(f"map origin must be finite, got ({ox}, {oy})", code)
+    try:
+        limits.check_geometry(width, height, resolution, (ox, oy))
+    except MapError as exc:
+        raise ConversionError(str(exc), code) from exc
     try:
         yaw = yaw_from_quaternion(origin.orientation, planar_only=True)
     except ConversionError as exc:

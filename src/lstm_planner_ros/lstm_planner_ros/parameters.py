@@ -16,12 +16,15 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
+from lstm_planner_core.map_limits import MapLimits
 from lstm_planner_core.models import choose_model
 from lstm_planner_core.occupancy_map import BlockingConfig
 from lstm_planner_core.planner import PlannerConfig
 from lstm_planner_core.symmetric_recall import MAX_ATTEMPTS
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 ParameterType)
+
+from lstm_planner_ros.plan_service import DEFAULT_MAX_QUEUED
 
 PACKAGE = "lstm_planner_ros"
 # The checkpoint file inside a model directory (lstm_planner_core.checkpoint.MODEL_FILE).
@@ -109,6 +112,14 @@ PLANNER_PARAMETERS: tuple[ParameterSpec, ...] = (
     ParameterSpec("default_start", ParameterType.PARAMETER_DOUBLE_ARRAY,
                   "[x, y] start in the map frame used until an initialpose arrives (metres).",
                   constraints="two finite numbers"),
+    ParameterSpec("max_map_cells", ParameterType.PARAMETER_INTEGER,
+                  "Maps (on 'map' or in a plan_path request) with more cells (width * height) "
+                  "are refused with INVALID_MAP before they are copied; so are resolutions "
+                  "below 1 mm/cell.", int_range=(1, 2**31 - 1)),
+    ParameterSpec("max_queued_requests", ParameterType.PARAMETER_INTEGER,
+                  "plan_path calls waiting or being planned at once at most; a call beyond it "
+                  "is answered at once with OVERLOADED (sizes the executor's threads).",
+                  read_only=True, int_range=(1, 1024)),
 )
 
 
@@ -121,12 +132,16 @@ class PlannerNodeSettings:
         planner: the core planner's configuration.
         default_start_xy: the start used before any initialpose, or None when disabled.
         torch_threads: torch intra-op threads (0: torch's default).
+        map_limits: the maps accepted on ``map`` and in plan_path requests.
+        max_queued_requests: plan_path calls waiting or being planned at once at most.
     """
 
     model_path: str
     planner: PlannerConfig
     default_start_xy: tuple[float, float] | None
     torch_threads: int = 1
+    map_limits: MapLimits = MapLimits()
+    max_queued_requests: int = DEFAULT_MAX_QUEUED
 
 
 def share_dir() -> Path | None:
@@ -170,6 +185,8 @@ def default_values() -> dict[str, Any]:
         "shortcut_network_paths": bool(core.shortcut_network),
         "use_default_start": True,
         "default_start": [-0.75, 0.75],
+        "max_map_cells": int(MapLimits().max_map_cells),
+        "max_queued_requests": DEFAULT_MAX_QUEUED,
     }
 
 
@@ -223,8 +240,16 @@ def planner_settings_from_values(values: Mapping[str, Any],
     except (TypeError, ValueError) as exc:
         raise ValueError(str(exc)) from exc
     default_start = (start[0], start[1]) if bool(values["use_default_start"]) else None
+    max_cells = int(values["max_map_cells"])
+    if max_cells < 1:
+        raise ValueError(f"max_map_cells must be >= 1, got {max_cells}")
+    queued = int(values["max_queued_requests"])
+    if queued < 1:
+        raise ValueError(f"max_queued_requests must be >= 1, got {queued}")
     return PlannerNodeSettings(model_path=model_path, planner=planner,
-                               default_start_xy=default_start, torch_threads=threads)
+                               default_start_xy=default_start, torch_threads=threads,
+                               map_limits=MapLimits(max_map_cells=max_cells),
+                               max_queued_requests=queued)
 
 
 def _finite(values: Mapping[str, Any], name: str) -> float:

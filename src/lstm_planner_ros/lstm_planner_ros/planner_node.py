@@ -12,11 +12,17 @@ The node converts messages (lstm_planner_ros.conversions), validates what the co
 about (frames, a missing map or start), calls ``LearnedPlanner.plan`` and converts the answer.
 Bad input is answered (an error code on the service, a warning log line on the topics) and the
 node keeps serving. The model is loaded once at start-up; without it the node does not start.
+
+Concurrency (lstm_planner_ros.plan_service): one thread plans. plan_path calls queue for it up
+to ``max_queued_requests``; beyond that a call is answered at once with OVERLOADED. On
+``goal_pose`` the newest goal preempts older ones (counted and logged); its plan is published.
+Maps beyond ``max_map_cells`` (or finer than 1 mm/cell) are refused with INVALID_MAP.
 """
 
 from __future__ import annotations
 
 import sys
+import threading
 from dataclasses import dataclass
 from typing import Any
 
@@ -32,14 +38,16 @@ from nav_msgs.msg import OccupancyGrid, Path
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.exceptions import (InvalidParameterTypeException, InvalidParameterValueException,
                               ParameterException)
-from rclpy.executors import ExternalShutdownException
+from rclpy.callback_groups import ReentrantCallbackGroup
+from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from lstm_planner_ros import conversions as conv
 from lstm_planner_ros.parameters import (PLANNER_PARAMETERS, PlannerNodeSettings,
                                          default_values, planner_settings_from_values)
-from lstm_planner_ros.qos import MAP_QOS, PLAN_QOS, POSE_QOS
+from lstm_planner_ros.plan_service import SPARE_THREADS, Admission, PlanWorker
+from lstm_planner_ros.qos import GOAL_QOS, MAP_QOS, PLAN_QOS, POSE_QOS, SERVICE_QOS
 
 NODE_NAME = "planner_node"
 # Edge (cells) of the empty map planned on once at start-up.
@@ -76,6 +84,10 @@ class PlannerNode(Node):
             raise
         self._map: OccupancyMap | None = None
         self._start: _Start | None = None
+        self._plan_lock = threading.Lock()
+        self._preempted_logged = 0  # preempted goals already reported in a log line
+        self._worker = PlanWorker(self._settings.max_queued_requests, on_goal_error=lambda exc:
+                                  self.get_logger().error(f"goal planning raised {exc!r}"))
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
         self._plan_pub = self.create_publisher(Path, "plan", PLAN_QOS)
@@ -83,8 +95,10 @@ class PlannerNode(Node):
         # initialpose before goal_pose: when both are pending, the start is taken first.
         self.create_subscription(PoseWithCovarianceStamped, "initialpose", self._on_start,
                                  POSE_QOS)
-        self.create_subscription(PoseStamped, "goal_pose", self._on_goal, POSE_QOS)
-        self.create_service(PlanPath, "plan_path", self._on_plan_path)
+        self.create_subscription(PoseStamped, "goal_pose", self._on_goal, GOAL_QOS)
+        # Reentrant: calls wait for the planning thread in executor threads of their own.
+        self.create_service(PlanPath, "plan_path", self._on_plan_path, qos_profile=SERVICE_QOS,
+                            callback_group=ReentrantCallbackGroup())
         self.get_logger().info(
             f"ready: model {self._settings.model_path}; waiting for a map on "
             f"'{self.resolve_topic_name('map')}', goals on "
@@ -181,7 +195,7 @@ class PlannerNode(Node):
     def _on_map(self, msg: OccupancyGrid) -> None:
         """Keep the latest valid map; a bad one is logged and the previous map kept."""
         try:
-            occupancy = conv.occupancy_map_from_msg(msg)
+            occupancy = conv.occupancy_map_from_msg(msg, self._settings.map_limits)
         except conv.ConversionError as exc:
             keep = "keeping the previous map" if self._map is not None else "no map yet"
             self.get_logger().error(
@@ -222,7 +236,19 @@ class PlannerNode(Node):
         except conv.ConversionError as exc:
             self._log_goal_refused(exc.code, str(exc))
             return
-        result = self._plan(occupancy, start_xy, goal_xy, None)
+        # Newest goal wins: planned on the planning thread; a newer goal preempts this one.
+        self._worker.submit_goal(lambda: self._plan(occupancy, start_xy, goal_xy, None),
+                                 lambda result: self._publish_goal_plan(result, occupancy))
+
+    def _publish_goal_plan(self, result: PlanResult, occupancy: OccupancyMap) -> None:
+        """Publish the plan of the newest goal (or log why there is none)."""
+        stats = self._worker.stats()
+        preempted = stats.goals_preempted - self._preempted_logged
+        self._preempted_logged = stats.goals_preempted
+        if preempted:
+            self.get_logger().info(
+                f"{preempted} older goal(s) preempted by newer ones (newest goal wins; "
+                f"{stats.goals_preempted} of {stats.goals_received} goals so far)")
         if not result.ok:
             self._log_goal_refused(int(result.status), result.message)
             return
@@ -251,6 +277,24 @@ class PlannerNode(Node):
 
     def _on_plan_path(self, request: PlanPath.Request,
                       response: PlanPath.Response) -> PlanPath.Response:
+        """Queue one PlanPath request for the planning thread; OVERLOADED at once when full."""
+        outcome = self._worker.call(lambda: self._answer_plan_path(request, response))
+        if outcome.admission is Admission.DONE:
+            return outcome.value
+        frame = self._map.frame_id if self._map is not None else conv.DEFAULT_MAP_FRAME
+        if outcome.admission is Admission.OVERLOADED:
+            message = (f"overloaded: {self._worker.max_queued} plan_path calls are already "
+                       "waiting or being planned (max_queued_requests); retry later")
+            code = PlanPath.Response.OVERLOADED
+        else:
+            message, code = "the node is shutting down", PlanPath.Response.UNKNOWN
+        self.get_logger().warning(f"plan_path refused [{conv.status_name(code)}]: {message}",
+                                  throttle_duration_sec=1.0)
+        return conv.error_response(code, message, frame, self.get_clock().now().to_msg(),
+                                   response)
+
+    def _answer_plan_path(self, request: PlanPath.Request,
+                          response: PlanPath.Response) -> PlanPath.Response:
         """Answer one PlanPath request; every failure is an error code, never an exception."""
         stamp = self.get_clock().now().to_msg()
         try:
@@ -275,7 +319,7 @@ class PlannerNode(Node):
     def _request_map(self, msg: OccupancyGrid) -> OccupancyMap:
         """The map a request names: its own, or the latest received when it has none."""
         if not conv.is_empty_map(msg):
-            return conv.occupancy_map_from_msg(msg)
+            return conv.occupancy_map_from_msg(msg, self._settings.map_limits)
         if self._map is None:
             raise conv.ConversionError(
                 f"the request has no map and none was received on "
@@ -288,11 +332,25 @@ class PlannerNode(Node):
               allow_repair: bool | None) -> PlanResult:
         """Call the core planner; an unexpected exception becomes an UNKNOWN result."""
         try:
-            return self._planner.plan(occupancy, start_xy, goal_xy, allow_repair=allow_repair)
+            with self._plan_lock:  # one plan at a time, whoever calls
+                return self._planner.plan(occupancy, start_xy, goal_xy,
+                                          allow_repair=allow_repair)
         except Exception as exc:  # noqa: BLE001 - bad input must never kill the node
             self.get_logger().error(f"planner raised {type(exc).__name__}: {exc}")
             return PlanResult(status=PlanStatus.UNKNOWN,
                               message=f"planner error: {type(exc).__name__}: {exc}")
+
+    def destroy_node(self) -> None:
+        """Stop the planning thread, then the node."""
+        worker = getattr(self, "_worker", None)
+        if worker is not None:
+            worker.stop()
+        super().destroy_node()
+
+    @property
+    def executor_threads(self) -> int:
+        """Executor threads this node needs: one per queued call, plus spare ones."""
+        return self._settings.max_queued_requests + SPARE_THREADS
 
 
 def main(args: list[str] | None = None) -> int:
@@ -302,7 +360,9 @@ def main(args: list[str] | None = None) -> int:
     status = 0
     try:
         node = PlannerNode()
-        rclpy.spin(node)
+        executor = MultiThreadedExecutor(num_threads=node.executor_threads)
+        executor.add_node(node)
+        executor.spin()
     except StartupError as exc:
         rclpy.logging.get_logger(NODE_NAME).fatal(f"not starting: {exc}")
         status = 1

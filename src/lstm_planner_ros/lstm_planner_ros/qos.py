@@ -14,3 +14,13 @@ POSE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
 PLAN_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                       reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.VOLATILE)
+# goal_pose: deep enough that a burst of goals reaches the node (which counts and logs the
+# goals the newest one preempts) instead of being dropped unseen in the reader's queue.
+GOAL_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
+                      reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.VOLATILE)
+# plan_path requests: concurrent callers' requests wait here until the node takes them (and
+# answers each one: planned, or OVERLOADED at once); rmw's default depth 10 dropped the rest.
+SERVICE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=500,
+                         reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.VOLATILE)
