@@ -21,10 +21,13 @@ Files are written atomically (temporary file in the same directory, then ``os.re
 from __future__ import annotations
 
 import os
+import pickle
 import platform
+import re
 import sys
 import tempfile
 import time
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -182,19 +185,42 @@ def read_checkpoint(path: str | Path, map_location: str | torch.device = "cpu",
     if not file.is_file():
         raise CheckpointError(f"no checkpoint at {file}")
     try:
-        data = torch.load(file, map_location=map_location, weights_only=True)
+        with warnings.catch_warnings():  # torch warns about pickle protocols of foreign files
+            warnings.simplefilter("ignore")
+            data = torch.load(file, map_location=map_location, weights_only=True)
     except Exception as exc:  # torch raises many types for a damaged file
-        raise CheckpointError(f"{file} is not a readable checkpoint: "
-                              f"{type(exc).__name__}: {exc}") from exc
+        raise CheckpointError(f"{file} is not a checkpoint of this project (lstm-planner): "
+                              f"{_load_failure_reason(exc)}; it was refused without running "
+                              "anything in it. Use a model.pt written by `lstm-planner train`."
+                              ) from exc
     _validate(data, str(file))
     if kind is not None and data["kind"] != kind:
         raise CheckpointError(f"{file} holds a {data['kind']!r} checkpoint, expected {kind!r}")
     return data
 
 
+def _load_failure_reason(exc: BaseException) -> str:
+    """Why torch could not read a file, in one line of our own.
+
+    torch's own text for a refused pickle advises re-running with ``weights_only=False``, which
+    would run whatever code the file holds; it is never passed on.
+    """
+    if isinstance(exc, pickle.UnpicklingError):
+        found = re.search(r"GLOBAL ([\w.]+)", str(exc))
+        if found:
+            return f"it holds a reference to Python code ({found.group(1)}), not just weights"
+        return "its content is not the plain data and tensors a checkpoint holds"
+    if isinstance(exc, EOFError):
+        return "it is empty or truncated"
+    if isinstance(exc, RuntimeError) and "zip" in str(exc).lower():
+        return "it is not a torch archive (damaged or another format)"
+    return f"it is not a torch checkpoint file ({type(exc).__name__})"
+
+
 def _validate(data: Any, where: str) -> None:
     if not isinstance(data, dict) or data.get("format") != FORMAT:
-        raise CheckpointError(f"{where} is not an lstm-planner checkpoint")
+        raise CheckpointError(f"{where} is not an lstm-planner checkpoint (not a checkpoint of "
+                              "this project: it lacks the format marker)")
     version = data.get("format_version")
     if version != FORMAT_VERSION:
         raise CheckpointError(f"{where} has format version {version}; this code reads "

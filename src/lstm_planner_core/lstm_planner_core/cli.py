@@ -2,14 +2,23 @@
 
 Every sub-command module exposes ``register(subparsers)``, which adds its parser and sets
 ``func`` (taking the parsed args, returning an exit code). Errors a user can fix (bad arguments,
-unreadable files) are reported as one line on stderr with exit code 2, never a traceback.
+unreadable or malformed files, maps beyond the limits, files that are not checkpoints of this
+project) are reported as one line on stderr with exit code 2, never a traceback. They are the
+project's own error types (:data:`USER_ERROR_TYPES`) and OSError; anything else is a bug and
+keeps its traceback (exit code 1).
+
+Exit codes: 0 done; 1 an internal error (traceback), or a dataset build that stopped
+incomplete; 2 bad input (one line ``lstm-planner COMMAND: error: ...``, also argparse's usage
+errors); 130 interrupted (Ctrl-C, or a cancelled build).
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
 import sys
+from collections.abc import Iterator
 
 # Sub-command modules, in the order `--help` lists them.
 SUBCOMMAND_MODULES = (
@@ -22,8 +31,41 @@ SUBCOMMAND_MODULES = (
 )
 
 
+# The project's own error types a user's input can cause, by (module, class): they are looked
+# up among the modules already imported, so that `--help` loads neither torch nor OMPL.
+USER_ERROR_TYPES = (
+    ("lstm_planner_core.occupancy_map", "MapError"),   # also MapLimitError
+    ("lstm_planner_core.dataset", "DatasetError"),
+    ("lstm_planner_core.checkpoint", "CheckpointError"),
+    ("lstm_planner_core.networks", "ConfigError"),
+    ("lstm_planner_core.planner", "PlannerConfigError"),
+    ("lstm_planner_core.planner", "ModelLoadError"),
+    ("lstm_planner_core.frames", "FrameError"),
+    ("lstm_planner_core.recall", "RecallError"),
+)
+EXIT_USER_ERROR = 2
+EXIT_INTERRUPTED = 130
+
+
 class UserError(Exception):
     """An error the user can fix; printed as one line, exit code 2."""
+
+
+def _user_error_types() -> tuple[type[BaseException], ...]:
+    """UserError, OSError and those of :data:`USER_ERROR_TYPES` whose module is loaded."""
+    types: list[type[BaseException]] = [UserError, OSError]
+    for module_name, name in USER_ERROR_TYPES:
+        module = sys.modules.get(module_name)
+        error = getattr(module, name, None) if module is not None else None
+        if isinstance(error, type) and issubclass(error, BaseException):
+            types.append(error)
+    return tuple(types)
+
+
+def one_line(exc: BaseException) -> str:
+    """The first line of an error's message (its type name when it has none)."""
+    lines = str(exc).strip().splitlines()
+    return lines[0] if lines else type(exc).__name__
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -55,10 +97,35 @@ def main(argv: list[str] | None = None) -> int:
         return int(args.func(args) or 0)
     except KeyboardInterrupt:
         print("lstm-planner: interrupted", file=sys.stderr)
-        return 130
-    except (UserError, ValueError, OSError) as exc:
-        print(f"lstm-planner {args.command}: error: {exc}", file=sys.stderr)
-        return 2
+        return EXIT_INTERRUPTED
+    except Exception as exc:
+        if not isinstance(exc, _user_error_types()):
+            raise  # a bug: keep its traceback
+        print(f"lstm-planner {args.command}: error: {_describe(exc)}", file=sys.stderr)
+        return EXIT_USER_ERROR
+
+
+def _describe(exc: BaseException) -> str:
+    """One line for a user error (an OSError names its file)."""
+    if isinstance(exc, OSError) and exc.strerror:
+        where = f"{exc.filename}: " if exc.filename else ""
+        return f"{where}{exc.strerror}"
+    return one_line(exc)
+
+
+@contextlib.contextmanager
+def user_input(what: str) -> Iterator[None]:
+    """Turn a ValueError (TypeError, OverflowError) raised inside into a UserError.
+
+    The config dataclasses validate with plain ValueError; where a sub-command builds one from
+    its arguments, such an error is bad input (``what`` names the input in the message).
+    """
+    try:
+        yield
+    except (ValueError, TypeError, OverflowError) as exc:
+        if isinstance(exc, _user_error_types()):
+            raise
+        raise UserError(f"{what}: {one_line(exc)}") from exc
 
 
 if __name__ == "__main__":

@@ -6,7 +6,7 @@ import argparse
 import json
 from pathlib import Path
 
-from lstm_planner_core.cli import UserError
+from lstm_planner_core.cli import UserError, user_input
 from lstm_planner_core.cli_maps import _positive_int, read_map_dir
 
 
@@ -39,11 +39,12 @@ def _cmd_build(args: argparse.Namespace) -> int:
     clearance = default_clearance_m(teacher) if args.clearance is None else args.clearance
     if args.narrow_clearance and teacher != Teacher.SHORTEST_CLEARANCE:
         raise UserError("--narrow-clearance needs --teacher shortest_clearance")
-    expert = ExpertConfig(teacher=teacher, time_limit_s=args.time_limit, clearance_m=clearance,
-                          narrow_clearance=args.narrow_clearance)
-    config = DatasetConfig(pairs_per_map=args.pairs, expert=expert, pair_sampling=args.sampling,
-                           node_filter=args.filter, resample_nodes=args.nodes, seed=args.seed,
-                           workers=args.workers)
+    with user_input("bad build settings"):
+        expert = ExpertConfig(teacher=teacher, time_limit_s=args.time_limit,
+                              clearance_m=clearance, narrow_clearance=args.narrow_clearance)
+        config = DatasetConfig(pairs_per_map=args.pairs, expert=expert,
+                               pair_sampling=args.sampling, node_filter=args.filter,
+                               resample_nodes=args.nodes, seed=args.seed, workers=args.workers)
     maps = read_map_dir(args.maps) if args.maps else None
     summary = build_dataset(args.out, config, num_random_maps=args.random or 0, maps=maps,
                             show_progress_bar=not args.no_progress)

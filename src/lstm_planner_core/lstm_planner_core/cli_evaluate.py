@@ -24,7 +24,7 @@ from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
-from lstm_planner_core.cli import UserError
+from lstm_planner_core.cli import UserError, user_input
 
 DEFAULT_SHIFTS = (0.01, 0.02, 0.05, 0.08, 0.1, 0.12, 0.15, 0.2)
 
@@ -135,10 +135,11 @@ def _setup(args: argparse.Namespace) -> tuple[Any, list[Any]]:
     # recall threads need (measured: 2 torch threads made 2 recall threads no faster than 1).
     torch.set_num_threads(1)
     model = load_model(args.model)
-    config = model_recall_config(model, goal_threshold=args.goal_threshold,
-                                 max_steps=args.max_steps,
-                                 keep_final_node=bool(args.keep_final_node),
-                                 threads=args.threads)
+    with user_input("bad recall option"):
+        config = model_recall_config(model, goal_threshold=args.goal_threshold,
+                                     max_steps=args.max_steps,
+                                     keep_final_node=bool(args.keep_final_node),
+                                     threads=args.threads)
     samples: list[Any] = []
     if getattr(args, "data", None) is not None:
         from lstm_planner_core.dataset import load_dataset
@@ -201,7 +202,8 @@ def run_unseen(args: argparse.Namespace) -> int:
     from lstm_planner_core.evaluate import unseen, unseen_environments
     if args.maps < 1 or args.pairs < 1:
         raise UserError("--maps and --pairs must be >= 1")
-    config = environment_preset(args.preset)
+    with user_input("bad --preset"):
+        config = environment_preset(args.preset)
     recaller, _ = _setup(args)
     runs = unseen(recaller, maps=args.maps, pairs=args.pairs, seed=args.seed, config=config,
                   sampling=args.sampling, min_distance_m=args.min_distance,

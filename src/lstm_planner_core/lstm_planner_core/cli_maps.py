@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Sequence
 
 
+from lstm_planner_core.cli import UserError, user_input
 from lstm_planner_core.environments import (ENVIRONMENT_PRESETS, GOAL_REGION, START_REGION,
                                             Box, Environment, environment_preset,
                                             generate_environment)
@@ -132,7 +133,8 @@ def _positive_int(text: str) -> int:
 
 def _cmd_generate(args: argparse.Namespace) -> int:
     out = Path(args.out)
-    config = environment_preset(args.preset, size_cells=args.size_cells)
+    with user_input("bad map settings"):
+        config = environment_preset(args.preset, size_cells=args.size_cells)
     width = max(2, len(str(args.count - 1)))
     envs, titles = [], []
     for i in range(args.count):
@@ -140,7 +142,7 @@ def _cmd_generate(args: argparse.Namespace) -> int:
         try:
             env = generate_environment(seed, config)
         except RuntimeError as exc:  # no acceptable map for this seed
-            raise ValueError(str(exc)) from exc
+            raise UserError(str(exc)) from exc
         path = save_environment(env, out / f"map_{i:0{width}d}.yaml")
         envs.append(env)
         titles.append(f"{path.stem} (seed {seed}, {len(env.shape_parts())} obstacles)")

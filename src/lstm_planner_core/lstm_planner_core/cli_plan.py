@@ -5,8 +5,9 @@ Output is JSON Lines, one object per query in input order::
     {"status": "SUCCESS" | an error name, "source": "network" | "repair" | "fallback" | null,
      "path": [[x, y], ...], "planning_time_s": t}
 
-The exit code is 0 when every query was processed, whatever its status; bad arguments and
-unreadable files give one error line on stderr and exit code 2.
+The exit code is 0 when every query was processed, whatever its status; bad arguments,
+unreadable files, maps beyond ``--max-map-cells`` (or finer than 1 mm/cell) and files that are
+not models of this project give one error line on stderr and exit code 2.
 """
 
 from __future__ import annotations
@@ -21,7 +22,7 @@ from typing import Any, TextIO
 
 import numpy as np
 
-from lstm_planner_core.cli import UserError
+from lstm_planner_core.cli import UserError, user_input
 # The default model is chosen in one place (models.py); re-exported for cli_benchmark.
 from lstm_planner_core.models import default_model_dir
 from lstm_planner_core.occupancy_map import BlockingConfig, OccupancyMap
@@ -59,6 +60,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--robot-radius", type=float, default=0.0, metavar="M",
                         help="inflate obstacles by this radius (metres)")
     parser.add_argument("--device", default="cpu", help="torch device: cpu, cuda, cuda:N, auto")
+    add_map_limit_argument(parser)
     parser.add_argument("--threads", type=int, default=1,
                         help="CPU threads for the recall of a --queries batch (same paths)")
     add_attempts_argument(parser)
@@ -67,6 +69,23 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--png", type=Path, metavar="FILE.png",
                         help="also draw the map and the paths into this PNG")
     parser.set_defaults(func=run)
+
+
+def add_map_limit_argument(parser: argparse.ArgumentParser) -> None:
+    """``--max-map-cells``: maps with more cells are refused before their image is decoded."""
+    from lstm_planner_core.map_limits import DEFAULT_MAX_MAP_CELLS
+    parser.add_argument("--max-map-cells", type=int, default=DEFAULT_MAX_MAP_CELLS,
+                        metavar="N",
+                        help="refuse maps of more cells (width * height) than this, before "
+                             "decoding their image; resolutions below 1 mm/cell are refused "
+                             "too")
+
+
+def map_limits_of(args: argparse.Namespace) -> Any:
+    """The :class:`MapLimits` of ``--max-map-cells``."""
+    from lstm_planner_core.map_limits import MapLimits
+    with user_input("--max-map-cells"):
+        return MapLimits(max_map_cells=args.max_map_cells)
 
 
 def add_attempts_argument(parser: argparse.ArgumentParser) -> None:
@@ -85,7 +104,7 @@ def run(args: argparse.Namespace) -> int:
                                            PlannerConfigError)
 
     starts, goals = _queries(args)
-    occupancy = load_map(args.map)
+    occupancy = load_map(args.map, map_limits_of(args))
     try:
         config = PlannerConfig(blocking=BlockingConfig(robot_radius_m=args.robot_radius),
                                repair=not args.no_repair, device=args.device,
@@ -145,6 +164,9 @@ def _queries(args: argparse.Namespace) -> tuple[np.ndarray, np.ndarray]:
     if single:
         if args.start is None or args.goal is None:
             raise UserError("--start and --goal go together")
+        if not np.isfinite([*args.start, *args.goal]).all():
+            raise UserError(f"--start and --goal must be finite numbers, got {args.start} and "
+                            f"{args.goal}")
         return np.array([args.start], dtype=np.float64), np.array([args.goal], dtype=np.float64)
     if args.queries is None:
         raise UserError("give --start X Y --goal X Y or --queries FILE.csv")

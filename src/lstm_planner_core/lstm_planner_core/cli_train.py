@@ -21,7 +21,7 @@ from pathlib import Path
 
 import yaml
 
-from lstm_planner_core.cli import UserError
+from lstm_planner_core.cli import UserError, user_input
 from lstm_planner_core.training import (CAETrainConfig, LSTMTrainConfig, TrainingRecipe,
                                         load_recipe, train_config_to_dict)
 
@@ -79,7 +79,8 @@ def _overrides(config: CAETrainConfig | LSTMTrainConfig, args: argparse.Namespac
     changes = {k: v for k, v in {"epochs": args.epochs, "seed": args.seed,
                                  "num_threads": args.threads, **(extra or {})}.items()
                if v is not None}
-    return dataclasses.replace(config, **changes)
+    with user_input("bad training option"):
+        return dataclasses.replace(config, **changes)
 
 
 def _write_recipe(out: Path, section: str, config: CAETrainConfig | LSTMTrainConfig) -> None:

@@ -23,7 +23,7 @@ import numpy as np
 import yaml
 from PIL import Image
 
-from lstm_planner_core.map_limits import MapLimits
+from lstm_planner_core.map_limits import MapLimitError, MapLimits
 from lstm_planner_core.occupancy_map import MapError, OccupancyMap
 
 TRINARY_FREE = 254
@@ -128,7 +128,8 @@ def _read_image(image_path: Path, yaml_path: Path, limits: MapLimits, resolution
             warnings.simplefilter("ignore", Image.DecompressionBombWarning)
             img_file = Image.open(image_path)
     except Image.DecompressionBombError as exc:
-        raise MapError(f"map image {image_path} is too large: {exc}") from exc
+        raise MapLimitError(f"map image {image_path} is too large to decode ({exc}); "
+                            f"max_map_cells is {limits.max_map_cells:,}") from exc
     except (OSError, ValueError, SyntaxError) as exc:
         raise MapError(f"cannot read map image {image_path}: "
                        f"{getattr(exc, 'strerror', None) or exc}") from exc
