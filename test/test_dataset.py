@@ -262,7 +262,9 @@ def test_resume_after_sigkill_redoes_nothing_and_corrupts_nothing(tmp_path):
     done = {p.name: p.stat().st_mtime_ns for p in out.glob("shard_*.npz")}
     assert 2 <= len(done) < 12
     # A half-written temporary file from the killed process must not confuse the resume.
-    (out / f".{shard_name(11)}.tmp-99999-1").write_bytes(b"partial")
+    (out / f".{shard_name(11)}.lstm-planner-tmp-99999-1").write_bytes(b"partial")
+    # ... while a file of someone else's that merely looks temporary is left alone.
+    (out / ".notes.tmp-1").write_bytes(b"not the builder's")
     progress = []
     cfg = DatasetConfig(pairs_per_map=40, workers=1, seed=7)
     summary = build_dataset(out, cfg, num_random_maps=12, show_progress_bar=False,
@@ -271,7 +273,8 @@ def test_resume_after_sigkill_redoes_nothing_and_corrupts_nothing(tmp_path):
     assert progress[0].maps_done >= len(done) - 1  # finished shards were not queued again
     for name, mtime in done.items():
         assert (out / name).stat().st_mtime_ns == mtime, f"{name} was redone"
-    assert not list(out.glob(".*.tmp-*"))
+    assert not list(out.glob(".*.lstm-planner-tmp-*"))
+    assert (out / ".notes.tmp-1").read_bytes() == b"not the builder's"
     resumed = load_dataset(out, require_complete=True)
     reference = tmp_path / "reference"
     build_dataset(reference, cfg, num_random_maps=12, show_progress_bar=False)

@@ -140,8 +140,9 @@ def test_checkpoint_errors(tmp_path):
     with pytest.raises(CheckpointError, match="no checkpoint"):
         load_model(tmp_path / "missing.pt")
     (tmp_path / "garbage.pt").write_bytes(b"not a checkpoint at all")
-    with pytest.raises(CheckpointError, match="not a readable"):
+    with pytest.raises(CheckpointError, match="not a checkpoint of this project") as info:
         load_model(tmp_path / "garbage.pt")
+    assert "weights_only" not in str(info.value)
     (tmp_path / "truncated.pt").write_bytes(good.read_bytes()[:500])
     with pytest.raises(CheckpointError):
         load_model(tmp_path / "truncated.pt")

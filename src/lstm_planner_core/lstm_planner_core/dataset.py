@@ -17,7 +17,18 @@ then recorded in ``manifest.json`` (also written atomically). A build that is in
 (Ctrl-C, ``should_cancel``, or kill -9) resumes when run again with the same arguments and
 output directory: recorded shards are kept (their sha256 is verified), a shard written but not
 yet recorded is adopted after verification, and only missing maps are built. Shards are
-deterministic: the same configuration gives the same arrays whatever the number of workers.
+deterministic: the same configuration gives the same bytes whatever the number of workers and
+however often the build was interrupted (the npz members carry a fixed timestamp).
+
+The builder never deletes or replaces a file it did not create: a ``shard_NNNNN.npz`` that the
+manifest does not record and that is not a shard of this build, or any symlink in place of the
+manifest or a shard, stops the build with a :class:`DatasetError` and is left untouched. Its
+temporary files are named ``.<file>.lstm-planner-tmp-<pid>-<thread>``; only such files left by
+a killed build are removed.
+
+Worker processes die with the builder, whatever kills it: on Linux each sets a parent-death
+signal (``PR_SET_PDEATHSIG``, SIGKILL) as it starts, and everywhere a watcher thread exits the
+worker once its parent process is gone.
 
 Directory layout::
 
@@ -55,8 +66,12 @@ import json
 import multiprocessing
 import os
 import queue
+import re
+import signal
+import sys
 import threading
 import time
+import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Sequence
@@ -77,6 +92,13 @@ NODE_FILTERS = ("mode", "resample", "vertices")
 _PROGRESS_EVERY = 25
 # Draws of candidate points per needed free point before a map is declared unusable.
 _SAMPLING_TRIES = 50
+# This builder's temporary files: ".<final name><marker><pid>-<thread id>".
+_TMP_MARKER = ".lstm-planner-tmp-"
+_STALE_TMP = re.compile(r"^\.(manifest\.json|shard_\d{5,}\.npz)\.lstm-planner-tmp-\d+-\d+$")
+# The timestamp of every npz member, so that a shard's bytes do not depend on when it was built.
+_ZIP_DATE_TIME = (1980, 1, 1, 0, 0, 0)
+# prctl(2) option: the signal a process gets when the thread that created it exits.
+_PR_SET_PDEATHSIG = 1
 
 
 class DatasetError(ValueError):
@@ -339,7 +361,7 @@ def _sha256_file(path: Path) -> str:
 
 def _write_atomic(path: Path, write: Callable[[Any], None], binary: bool) -> None:
     """Write a file through a temporary sibling, fsync, then os.replace (atomic on POSIX)."""
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}-{threading.get_ident()}")
+    tmp = path.with_name(f".{path.name}{_TMP_MARKER}{os.getpid()}-{threading.get_ident()}")
     try:
         with open(tmp, "wb" if binary else "w", **({} if binary else {"encoding": "utf-8"})) as f:
             write(f)
@@ -349,6 +371,16 @@ def _write_atomic(path: Path, write: Callable[[Any], None], binary: bool) -> Non
     finally:
         if tmp.exists():
             tmp.unlink()
+
+
+def _savez_deterministic(f: Any, arrays: dict[str, np.ndarray]) -> None:
+    """``np.savez_compressed`` with a fixed member timestamp: the same arrays, the same bytes."""
+    with zipfile.ZipFile(f, mode="w", compression=zipfile.ZIP_DEFLATED) as archive:
+        for name, value in arrays.items():
+            info = zipfile.ZipInfo(f"{name}.npy", date_time=_ZIP_DATE_TIME)
+            info.compress_type = zipfile.ZIP_DEFLATED
+            with archive.open(info, mode="w", force_zip64=True) as member:
+                np.lib.format.write_array(member, np.asanyarray(value), allow_pickle=False)
 
 
 def manifest_hash(path: str | os.PathLike) -> str:
@@ -384,12 +416,28 @@ class _ShardTask:
 _WORKER_STATE: dict[str, Any] = {}
 
 
-def _init_worker(progress_queue: Any, cancel_event: Any) -> None:
-    """Pool initializer: keep Ctrl-C for the parent, remember the shared queue and event, and
-    exit when the builder process dies (kill -9), instead of waiting forever for work."""
-    import signal
+def _die_with_parent(parent: int) -> None:
+    """Make this process die when ``parent`` does (whatever kills it); exit now if it has.
+
+    On Linux the kernel sends SIGKILL at the parent's death (PR_SET_PDEATHSIG). The check of
+    ``getppid()`` after setting it closes the race with a parent that died before.
+    """
+    if sys.platform.startswith("linux"):
+        try:
+            import ctypes
+            libc = ctypes.CDLL(None, use_errno=True)
+            libc.prctl(_PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0)
+        except (OSError, AttributeError):
+            pass  # the watcher thread below still ends an orphan
+    if os.getppid() != parent:
+        os._exit(1)
+
+
+def _init_worker(progress_queue: Any, cancel_event: Any, parent: int) -> None:
+    """Pool initializer: die with the builder process ``parent`` (kill -9 included), keep
+    Ctrl-C for the parent, and remember the shared queue and event."""
+    _die_with_parent(parent)
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # a worker process's own main thread
-    parent = os.getppid()
     _WORKER_STATE.update(queue=progress_queue, cancel=cancel_event, parent=parent)
 
     def watch_parent() -> None:
@@ -466,7 +514,7 @@ def _build_shard(task: _ShardTask) -> dict | None:
     if groups:  # only multi-box shapes; plain shards stay as they were
         shard["obstacle_groups"] = np.asarray(groups, dtype=np.int64)
     path = Path(task.output_dir) / shard_name(task.index)
-    _write_atomic(path, lambda f: np.savez_compressed(f, **shard), binary=True)
+    _write_atomic(path, lambda f: _savez_deterministic(f, shard), binary=True)
     return _shard_entry(path, task.index, task.map_seed, cfg.pairs_per_map, paths.shape)
 
 
@@ -597,6 +645,9 @@ class _Build:
     def load_existing(self) -> None:
         """Keep verified shards of an earlier run of the same build; adopt unrecorded ones."""
         recorded: dict[int, dict] = {}
+        if self.manifest_path.is_symlink():
+            raise DatasetError(f"{self.manifest_path} is a symlink; the builder writes only "
+                               "files of its own (left untouched)")
         if self.manifest_path.exists():
             manifest = _read_manifest(self.manifest_path)
             if manifest["config_hash"] != self.meta["config_hash"]:
@@ -605,6 +656,9 @@ class _Build:
             recorded = {int(e["index"]): e for e in manifest["shards"]}
         for task in self.tasks:
             path = self.output_dir / shard_name(task.index)
+            if path.is_symlink():
+                raise DatasetError(f"{path} is a symlink; the builder writes only files of its "
+                                   "own (left untouched)")
             if not path.exists():
                 continue
             entry = recorded.get(task.index)
@@ -614,10 +668,13 @@ class _Build:
             adopted = _verify_shard(path, task)
             if adopted is not None:
                 self.entries[task.index] = adopted
-            else:
-                path.unlink()  # corrupt or foreign: rebuild it
-        for stale in self.output_dir.glob(".*.tmp-*"):
-            stale.unlink(missing_ok=True)
+            elif entry is None:  # neither recorded nor ours: someone else's file
+                raise DatasetError(f"{path} is not a shard of this build and was left "
+                                   "untouched; move it away or use another output directory")
+            # else: the manifest records it as ours but it is damaged; it is rebuilt
+        for stale in self.output_dir.iterdir():
+            if _STALE_TMP.match(stale.name) and stale.is_file() and not stale.is_symlink():
+                stale.unlink(missing_ok=True)  # a temporary file of a killed build
 
     def start_bar(self) -> None:
         """Show the tqdm bar (pairs planned, rate, ETA), counting shards already done."""
@@ -796,7 +853,7 @@ def _run_pool(build: _Build, pending: list[_ShardTask], workers: int,
     cancel_event = ctx.Event()
     pool = cf.ProcessPoolExecutor(max_workers=workers, mp_context=ctx,
                                   initializer=_init_worker,
-                                  initargs=(progress_queue, cancel_event))
+                                  initargs=(progress_queue, cancel_event, os.getpid()))
     cancelled = False
     finished = False
     try:
