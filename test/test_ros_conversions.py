@@ -150,19 +150,19 @@ def test_dataset_goal_feedback_and_result_conversions(tmp_path):
     from lstm_planner_core.dataset import BuildProgress, BuildSummary
     from lstm_planner_core.expert import Teacher
     from lstm_planner_msgs.action import BuildDataset
-    goal = BuildDataset.Goal(output_dir=str(tmp_path), num_random_maps=3, pairs_per_map=7,
+    goal = BuildDataset.Goal(dataset_name="runs/a", num_random_maps=3, pairs_per_map=7,
                              teacher="", seed=5, workers=2)
     req = conv.dataset_request_from_goal(goal)
-    assert req.output_dir == str(tmp_path) and req.num_random_maps == 3
+    assert req.dataset_name == "runs/a" and req.num_random_maps == 3
     assert req.config.pairs_per_map == 7 and req.config.seed == 5 and req.config.workers == 2
     assert req.config.expert.teacher is Teacher.RRT_PAPER
     goal.teacher = "shortest_clearance"
     assert conv.dataset_request_from_goal(goal).config.expert.teacher is \
         Teacher.SHORTEST_CLEARANCE
     for field, value, needle in (("teacher", "nope", "unknown teacher"),
-                                 ("output_dir", "  ", "output_dir"),
+                                 ("dataset_name", "  ", "dataset_name"),
                                  ("pairs_per_map", 0, "pairs_per_map")):
-        bad = BuildDataset.Goal(output_dir=str(tmp_path))
+        bad = BuildDataset.Goal(dataset_name="a")
         setattr(bad, field, value)
         with pytest.raises(ConversionError, match=needle):
             conv.dataset_request_from_goal(bad)

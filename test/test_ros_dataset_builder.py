@@ -40,11 +40,19 @@ def driver() -> Iterator[Node]:
 
 
 @pytest.fixture(scope="module")
-def builder(driver: Node, tmp_path_factory: pytest.TempPathFactory) -> Iterator[ActionClient]:
+def data_root(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The node's data root: every dataset of these tests lies below it."""
+    return tmp_path_factory.mktemp("data_root")
+
+
+@pytest.fixture(scope="module")
+def builder(driver: Node, data_root: Path,
+            tmp_path_factory: pytest.TempPathFactory) -> Iterator[ActionClient]:
     """The node under test and an action client connected to it."""
     log = tmp_path_factory.mktemp("logs") / "dataset_builder_node.log"
     proc = NodeProcess(installed_executable(ROOT / "install", "dataset_builder_node"),
-                       ["--ros-args", "-r", "map:=builder_map"], log)
+                       ["--ros-args", "-r", "map:=builder_map", "-p",
+                        f"data_root:={data_root}"], log)
     client = ActionClient(driver, BuildDataset, "build_dataset")
     try:
         if not client.wait_for_server(timeout_sec=TIMEOUT):
@@ -56,8 +64,8 @@ def builder(driver: Node, tmp_path_factory: pytest.TempPathFactory) -> Iterator[
         assert status == 0, f"node did not exit cleanly ({status}):\n{proc.output()}"
 
 
-def _goal(out: Path, **fields) -> BuildDataset.Goal:
-    goal = BuildDataset.Goal(output_dir=str(out), num_random_maps=1, pairs_per_map=4,
+def _goal(name: str, **fields) -> BuildDataset.Goal:
+    goal = BuildDataset.Goal(dataset_name=name, num_random_maps=1, pairs_per_map=4,
                              teacher=TEACHER, seed=3, workers=1)
     for name, value in fields.items():
         setattr(goal, name, value)
@@ -83,7 +91,7 @@ def _result(driver: Node, handle, timeout_s: float = 60.0):
 
 
 def test_received_maps_needed_when_no_random_maps(driver, builder, tmp_path):
-    handle = _send(driver, builder, _goal(tmp_path / "none", num_random_maps=0))
+    handle = _send(driver, builder, _goal("none", num_random_maps=0))
     answer = _result(driver, handle)
     assert answer.status == GoalStatus.STATUS_ABORTED
     assert not answer.result.success and "no map was received" in answer.result.message
@@ -91,19 +99,19 @@ def test_received_maps_needed_when_no_random_maps(driver, builder, tmp_path):
 
 @pytest.mark.parametrize("fields, needle", [
     ({"teacher": "bogus"}, "unknown teacher"),
-    ({"output_dir": ""}, "output_dir is empty"),
+    ({"dataset_name": ""}, "dataset_name is empty"),
     ({"pairs_per_map": 0}, "pairs_per_map"),
 ])
 def test_invalid_goal_is_aborted_with_reason(driver, builder, tmp_path, fields, needle):
-    answer = _result(driver, _send(driver, builder, _goal(tmp_path / "bad", **fields)))
+    answer = _result(driver, _send(driver, builder, _goal("bad", **fields)))
     assert answer.status == GoalStatus.STATUS_ABORTED
     assert needle in answer.result.message
 
 
-def test_random_map_build_gives_feedback_and_a_dataset(driver, builder, tmp_path):
+def test_random_map_build_gives_feedback_and_a_dataset(driver, builder, data_root):
     feedback: list[BuildDataset.Feedback] = []
-    out = tmp_path / "random"
-    answer = _result(driver, _send(driver, builder, _goal(out), feedback))
+    out = data_root / "random"
+    answer = _result(driver, _send(driver, builder, _goal("random"), feedback))
     assert answer.status == GoalStatus.STATUS_SUCCEEDED, answer.result.message
     result = answer.result
     assert result.success and result.maps == 1 and result.paths_attempted == 4
@@ -115,7 +123,7 @@ def test_random_map_build_gives_feedback_and_a_dataset(driver, builder, tmp_path
     assert feedback[-1].paths_done == 4
 
 
-def test_build_on_received_maps(driver, builder, tmp_path):
+def test_build_on_received_maps(driver, builder, data_root):
     grid = np.zeros((100, 100), dtype=np.int8)
     grid[30:70, 45:55] = 100
     occupancy = OccupancyMap(grid, 0.02, (-1.0, -1.0))
@@ -123,11 +131,12 @@ def test_build_on_received_maps(driver, builder, tmp_path):
     pub.publish(conv.occupancy_map_to_msg(occupancy))
     spin_until(driver, lambda: pub.get_subscription_count() > 0, TIMEOUT)
     # The map is latched; the node keeps it once received. Retry until it has arrived.
-    out = tmp_path / "received"
+    out = data_root / "received"
     answer = None
     for _ in range(20):
         answer = _result(driver, _send(driver, builder,
-                                       _goal(out, num_random_maps=0, pairs_per_map=3)))
+                                       _goal("received", num_random_maps=0,
+                                             pairs_per_map=3)))
         if "no map was received" not in answer.result.message:
             break
         spin_until(driver, lambda: False, 0.2)
@@ -140,11 +149,11 @@ def test_build_on_received_maps(driver, builder, tmp_path):
 
 def test_cancel_stops_a_parallel_build_and_the_node_keeps_serving(driver, builder, tmp_path):
     feedback: list[BuildDataset.Feedback] = []
-    big = _goal(tmp_path / "big", num_random_maps=200, pairs_per_map=200, workers=2,
+    big = _goal("big", num_random_maps=200, pairs_per_map=200, workers=2,
                 teacher="rrt_paper")
     handle = _send(driver, builder, big, feedback)
     # A second goal while one runs is rejected, not queued.
-    second = builder.send_goal_async(_goal(tmp_path / "other"))
+    second = builder.send_goal_async(_goal("other"))
     assert spin_until(driver, second.done, TIMEOUT) and not second.result().accepted
     assert spin_until(driver, lambda: bool(feedback), 60.0), "no feedback from the build"
     assert feedback[-1].maps_total == 200
@@ -154,5 +163,67 @@ def test_cancel_stops_a_parallel_build_and_the_node_keeps_serving(driver, builde
     assert answer.status == GoalStatus.STATUS_CANCELED, answer.result.message
     assert not answer.result.success and answer.result.maps < 200
     # The node takes the next goal.
-    answer = _result(driver, _send(driver, builder, _goal(tmp_path / "after")))
+    answer = _result(driver, _send(driver, builder, _goal("after")))
     assert answer.status == GoalStatus.STATUS_SUCCEEDED, answer.result.message
+
+
+# ---------------------------------------------------------------------- hostile goals
+
+def _snapshot(top: Path) -> dict[str, tuple[int, bytes]]:
+    """Every file (and symlink) below ``top``: its size and content (symlinks: the target)."""
+    out = {}
+    for path in sorted(top.rglob("*")):
+        if path.is_symlink():
+            out[str(path)] = (-1, str(path.readlink()).encode())
+        elif path.is_file():
+            out[str(path)] = (path.stat().st_size, path.read_bytes())
+        else:
+            out[str(path)] = (0, b"dir")
+    return out
+
+
+def test_hostile_goals_touch_nothing_outside_the_data_root(driver, builder, data_root,
+                                                           tmp_path):
+    outside = data_root.parent / "outside"
+    outside.mkdir(exist_ok=True)
+    (outside / "shard_00000.npz").write_bytes(b"someone else's shard")
+    (outside / ".keep.tmp-1").write_bytes(b"someone else's temporary file")
+    (data_root / "link").symlink_to(outside, target_is_directory=True)
+    foreign = data_root / "foreign"
+    foreign.mkdir()
+    (foreign / "shard_00000.npz").write_bytes(b"not a shard of any build")
+    (foreign / ".shard_00000.npz.tmp-1").write_bytes(b"looks temporary, is not ours")
+    bad_manifest = data_root / "bad_manifest"
+    bad_manifest.mkdir()
+    (bad_manifest / "manifest.json").write_text("{not json")
+    linked_manifest = data_root / "linked_manifest"
+    linked_manifest.mkdir()
+    (linked_manifest / "manifest.json").symlink_to(outside / "manifest.json")
+    before_outside = _snapshot(data_root.parent)
+    hostile = [
+        (str(outside), "not a path"), ("../outside", "'..'"), ("../../../tmp/x", "'..'"),
+        ("a/../../outside", "'..'"), ("~/x", "not a path"), (".hidden", "not starting"),
+        ("a//b", "empty"), ("a\\b", "not a path"), ("link", "symlink"),
+        ("link/sub", "symlink"), ("foreign", "not a shard of this build"),
+        ("bad_manifest", "corrupt"), ("linked_manifest", "symlink"),
+        ("a/b/c/d/e", "more than 4 parts"),
+    ]
+    for name, needle in hostile:
+        answer = _result(driver, _send(driver, builder, _goal(name)))
+        assert answer.status == GoalStatus.STATUS_ABORTED, (name, answer.result.message)
+        assert needle in answer.result.message, (name, answer.result.message)
+    for fields, needle in (({"num_random_maps": 200_000}, "max_random_maps"),
+                           ({"pairs_per_map": 1_000_000}, "max_pairs_per_map")):
+        answer = _result(driver, _send(driver, builder, _goal("too_big", **fields)))
+        assert answer.status == GoalStatus.STATUS_ABORTED and needle in answer.result.message
+    # workers=8 on this machine is capped at its cores (the build itself succeeds).
+    answer = _result(driver, _send(driver, builder, _goal("capped", workers=8)))
+    assert answer.status == GoalStatus.STATUS_SUCCEEDED, answer.result.message
+    after = _snapshot(data_root.parent)
+    changed = {p for p in set(before_outside) | set(after)
+               if before_outside.get(p) != after.get(p)}
+    inside = str(data_root / "capped")
+    logs = str(data_root.parent / "logs")  # the node's own log file, written as it runs
+    outside_changes = sorted(p for p in changed if not p.startswith((inside, logs)))
+    assert outside_changes == [], f"files written or deleted elsewhere: {outside_changes}"
+    assert not (data_root / "too_big").exists()

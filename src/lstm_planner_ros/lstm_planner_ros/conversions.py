@@ -342,12 +342,13 @@ class DatasetBuildRequest:
     """The typed form of a BuildDataset goal.
 
     Attributes:
-        output_dir: the dataset directory.
+        dataset_name: the dataset's relative name inside the builder's data root (not yet
+            checked; see :mod:`lstm_planner_ros.dataset_goals`).
         config: the core's build configuration.
         num_random_maps: random maps to build on; 0 means the maps received on ``map``.
     """
 
-    output_dir: str
+    dataset_name: str
     config: DatasetConfig
     num_random_maps: int
 
@@ -356,13 +357,13 @@ def dataset_request_from_goal(goal: BuildDataset.Goal) -> DatasetBuildRequest:
     """Validate a BuildDataset goal into a core build configuration (as the CLI builds it).
 
     Raises:
-        ConversionError: empty output_dir, unknown teacher, or a value the core rejects.
+        ConversionError: empty dataset_name, unknown teacher, or a value the core rejects.
     """
     from lstm_planner_core.dataset import DatasetConfig
     from lstm_planner_core.expert import ExpertConfig, Teacher, default_clearance_m
-    output_dir = goal.output_dir.strip()
-    if not output_dir:
-        raise ConversionError("output_dir is empty")
+    dataset_name = goal.dataset_name.strip()
+    if not dataset_name:
+        raise ConversionError("dataset_name is empty")
     try:
         teacher = Teacher(goal.teacher.strip() or Teacher.RRT_PAPER.value)
     except ValueError as exc:
@@ -374,7 +375,7 @@ def dataset_request_from_goal(goal: BuildDataset.Goal) -> DatasetBuildRequest:
                                seed=int(goal.seed), workers=int(goal.workers))
     except (TypeError, ValueError) as exc:
         raise ConversionError(str(exc)) from exc
-    return DatasetBuildRequest(output_dir, config, int(goal.num_random_maps))
+    return DatasetBuildRequest(dataset_name, config, int(goal.num_random_maps))
 
 
 def progress_to_feedback(progress: BuildProgress) -> BuildDataset.Feedback:

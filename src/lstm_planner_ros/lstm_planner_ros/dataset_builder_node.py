@@ -5,7 +5,18 @@ Interface (names are relative, so they remap):
     subscribes  map            nav_msgs/OccupancyGrid (reliable, transient_local, depth 1): every
                                distinct valid map is kept, in order, for goals that ask for
                                ``num_random_maps: 0`` (the changing environment)
-    parameters  max_received_maps (int, default 1000): oldest maps are dropped beyond it
+    parameters  data_root (string, "" = ~/.local/share/lstm_planner/datasets): every dataset
+                               is written below it, created if missing (read-only)
+                max_workers (int, 0 = the machine's cores): workers per build at most
+                max_random_maps, max_pairs_per_map (int, 10000 each): larger goals are refused
+                max_received_maps (int, default 1000): oldest maps are dropped beyond it
+                max_received_cells (int, default 64 M): ... and beyond this many cells in all
+                max_map_cells (int, default 4096 * 4096): larger maps on ``map`` are refused
+
+A goal names a dataset (``dataset_name``, relative, inside data_root), never a path: absolute
+names, ``..`` and symlinks below the root are refused with a reason
+(lstm_planner_ros.dataset_goals). The core builder never deletes or replaces a file it did not
+create (a foreign file in the dataset directory aborts the goal and is left untouched).
 
 One build runs at a time (a second goal is rejected while one runs). The build itself runs in a
 plain background thread (``lstm_planner_core.dataset.build_dataset``, which spawns its own
@@ -17,13 +28,16 @@ The output has the CLI's format and a cancelled build resumes when the same goal
 
 from __future__ import annotations
 
+import dataclasses
 import sys
 import threading
 import traceback
 from collections import deque
+from pathlib import Path
 from typing import Any
 
 import rclpy
+from lstm_planner_core.map_limits import MapLimits
 from lstm_planner_core.occupancy_map import OccupancyMap
 from lstm_planner_msgs.action import BuildDataset
 from nav_msgs.msg import OccupancyGrid
@@ -35,6 +49,9 @@ from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 
 from lstm_planner_ros import conversions as conv
+from lstm_planner_ros.dataset_goals import (DEFAULT_MAX_PAIRS_PER_MAP, DEFAULT_MAX_RANDOM_MAPS,
+                                            BuilderLimits, DatasetGoalError, available_cores,
+                                            dataset_dir, prepare_data_root)
 from lstm_planner_ros.qos import MAP_QOS
 
 NODE_NAME = "dataset_builder_node"
@@ -45,10 +62,11 @@ _POLL_S = 0.1
 class BuildJob:
     """One core build running in a background thread (no rclpy in it)."""
 
-    def __init__(self, request: conv.DatasetBuildRequest,
+    def __init__(self, request: conv.DatasetBuildRequest, output_dir: Path,
                  maps: list[OccupancyMap] | None) -> None:
-        """Prepare the build; :meth:`start` runs it."""
+        """Prepare the build into ``output_dir``; :meth:`start` runs it."""
         self.request = request
+        self.output_dir = output_dir
         self.maps = maps
         self.cancel = threading.Event()
         self.done = threading.Event()
@@ -76,7 +94,7 @@ class BuildJob:
         from lstm_planner_core.dataset import build_dataset
         try:
             self.summary = build_dataset(
-                self.request.output_dir, self.request.config,
+                self.output_dir, self.request.config,
                 num_random_maps=self.request.num_random_maps, maps=self.maps,
                 progress=self._on_progress, should_cancel=self.cancel.is_set,
                 show_progress_bar=False)
@@ -97,12 +115,36 @@ class DatasetBuilderNode(Node):
     def __init__(self, **node_kwargs: Any) -> None:
         """Declare the parameter, subscribe ``map`` and open the action server."""
         super().__init__(NODE_NAME, **node_kwargs)
-        limit = self.declare_parameter(
-            "max_received_maps", 1000,
-            ParameterDescriptor(description="Most maps received on 'map' kept for builds with "
-                                "num_random_maps 0 (the oldest are dropped first).",
-                                integer_range=[IntegerRange(from_value=1, to_value=1_000_000,
-                                                            step=1)])).value
+        limit = self._int_parameter("max_received_maps", 1000, 1, 1_000_000,
+                                    "Most maps received on 'map' kept for builds with "
+                                    "num_random_maps 0 (the oldest are dropped first).")
+        self._max_received_cells = self._int_parameter(
+            "max_received_cells", 64 * 2**20, 1, 2**40,
+            "Most cells of all maps kept from 'map' together (the oldest are dropped first).")
+        self._map_limits = MapLimits(max_map_cells=self._int_parameter(
+            "max_map_cells", MapLimits().max_map_cells, 1, 2**31 - 1,
+            "Maps on 'map' with more cells (width * height) are refused; so are resolutions "
+            "below 1 mm/cell."))
+        cores = available_cores()
+        max_workers = self._int_parameter(
+            "max_workers", 0, 0, 4096,
+            f"Worker processes per build at most (0: the machine's cores, {cores} here); goals "
+            "asking for more get this many.")
+        self._limits = BuilderLimits(
+            max_workers=min(max_workers or cores, cores),
+            max_random_maps=self._int_parameter(
+                "max_random_maps", DEFAULT_MAX_RANDOM_MAPS, 1, 10**9,
+                "Goals asking for more random maps are refused."),
+            max_pairs_per_map=self._int_parameter(
+                "max_pairs_per_map", DEFAULT_MAX_PAIRS_PER_MAP, 1, 10**9,
+                "Goals asking for more start/goal pairs per map are refused."))
+        root = self.declare_parameter(
+            "data_root", "", ParameterDescriptor(
+                description="Directory every dataset is written below (created if missing); "
+                            "goals name a dataset inside it. Empty: "
+                            "$XDG_DATA_HOME/lstm_planner/datasets (~/.local/share/...).",
+                read_only=True)).value
+        self._root = prepare_data_root(str(root))
         self._maps: deque[OccupancyMap] = deque(maxlen=int(limit))
         self._maps_lock = threading.Lock()
         self._job: BuildJob | None = None
@@ -118,14 +160,23 @@ class DatasetBuilderNode(Node):
                                     cancel_callback=self._on_cancel, callback_group=group)
         self.get_logger().info(
             f"ready: action '{self.resolve_service_name('build_dataset')}', maps from "
-            f"'{self.resolve_topic_name('map')}'")
+            f"'{self.resolve_topic_name('map')}', datasets under {self._root} (at most "
+            f"{self._limits.max_workers} workers)")
+
+    def _int_parameter(self, name: str, default: int, low: int, high: int,
+                       description: str) -> int:
+        """Declare a read-only integer parameter in [low, high]; its value."""
+        return int(self.declare_parameter(
+            name, default, ParameterDescriptor(
+                description=description, read_only=True,
+                integer_range=[IntegerRange(from_value=low, to_value=high, step=1)])).value)
 
     # --- maps ----------------------------------------------------------------------------
 
     def _on_map(self, msg: OccupancyGrid) -> None:
         """Keep every distinct valid map (a re-sent identical map is not added twice)."""
         try:
-            occupancy = conv.occupancy_map_from_msg(msg)
+            occupancy = conv.occupancy_map_from_msg(msg, self._map_limits)
         except conv.ConversionError as exc:
             self.get_logger().error(f"map rejected [{conv.status_name(exc.code)}]: {exc}")
             return
@@ -133,6 +184,9 @@ class DatasetBuilderNode(Node):
             if self._maps and _same_map(self._maps[-1], occupancy):
                 return
             self._maps.append(occupancy)
+            while len(self._maps) > 1 and sum(m.grid.size for m in self._maps) \
+                    > self._max_received_cells:
+                self._maps.popleft()
             count = len(self._maps)
         self.get_logger().info(
             f"map received: {occupancy.width_cells}x{occupancy.height_cells}; {count} kept")
@@ -151,7 +205,7 @@ class DatasetBuilderNode(Node):
                 self.get_logger().warning("build_dataset goal rejected: a build is running")
                 return GoalResponse.REJECT
             self._busy = True
-        self.get_logger().info(f"build_dataset goal accepted: output {goal.output_dir!r}")
+        self.get_logger().info(f"build_dataset goal accepted: dataset {goal.dataset_name!r}")
         return GoalResponse.ACCEPT
 
     def _on_cancel(self, goal_handle: ServerGoalHandle) -> CancelResponse:
@@ -172,15 +226,23 @@ class DatasetBuilderNode(Node):
     def _run_goal(self, goal_handle: ServerGoalHandle) -> BuildDataset.Result:
         try:
             request = conv.dataset_request_from_goal(goal_handle.request)
-        except conv.ConversionError as exc:
+            output_dir = dataset_dir(self._root, request.dataset_name)
+            self._limits.check_counts(request.num_random_maps, request.config.pairs_per_map)
+        except (conv.ConversionError, DatasetGoalError) as exc:
             return self._abort(goal_handle, f"invalid goal: {exc}")
+        workers = self._limits.workers(request.config.workers)
+        if request.config.workers > workers:
+            self.get_logger().warning(f"workers {request.config.workers} capped at {workers} "
+                                      "(max_workers, at most the machine's cores)")
+        request = dataclasses.replace(
+            request, config=dataclasses.replace(request.config, workers=workers))
         maps = None
         if request.num_random_maps == 0:
             maps = self.received_maps()
             if not maps:
                 return self._abort(goal_handle, "num_random_maps is 0 and no map was received "
                                    f"on '{self.resolve_topic_name('map')}' yet")
-        job = BuildJob(request, maps)
+        job = BuildJob(request, output_dir, maps)
         with self._job_lock:
             self._job = job
         job.start()
@@ -249,10 +311,14 @@ def main(args: list[str] | None = None) -> int:
     rclpy.init(args=args)
     node: DatasetBuilderNode | None = None
     executor = MultiThreadedExecutor(num_threads=4)
+    status = 0
     try:
         node = DatasetBuilderNode()
         executor.add_node(node)
         executor.spin()
+    except DatasetGoalError as exc:  # the data root cannot be used
+        rclpy.logging.get_logger(NODE_NAME).fatal(f"not starting: {exc}")
+        status = 1
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
@@ -262,7 +328,7 @@ def main(args: list[str] | None = None) -> int:
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
-    return 0
+    return status
 
 
 if __name__ == "__main__":
