@@ -27,7 +27,7 @@ from rclpy.node import Node
 from lstm_planner_ros import conversions as conv
 from lstm_planner_ros.harness import (NodeProcess, RosoutWatcher, installed_executable,
                                       spin_until, write_tiny_model)
-from lstm_planner_ros.qos import MAP_QOS
+from lstm_planner_ros.qos import MAP_QOS, SERVICE_QOS
 from lstm_planner_ros.stress import _pose, concurrent_calls, goal_burst, rss_bytes
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -97,7 +97,7 @@ def _call(driver: Node, client, start, goal, grid: OccupancyGrid | None = None):
 
 
 def test_many_concurrent_calls_from_one_process_are_all_answered(driver, planner):
-    client = driver.create_client(PlanPath, f"{NS}/plan_path")
+    client = driver.create_client(PlanPath, f"{NS}/plan_path", qos_profile=SERVICE_QOS)
     futures = [client.call_async(PlanPath.Request(start=_pose(*START), goal=_pose(*GOAL)))
                for _ in range(100)]
     assert spin_until(driver, lambda: all(f.done() for f in futures), TIMEOUT), \
@@ -180,13 +180,18 @@ def test_goal_burst_plans_the_newest_and_counts_every_preempted_goal(driver, pla
 
     spin_until(driver, accounted, 10.0)
     published, refused, preempted = _preempted(rosout, mark)
+    print(f"FIGURE goal burst of {len(goals)} in {report.send_s:.2f} s: {published} planned, "
+          f"{refused} refused, {preempted} preempted (logged); newest goal planned")
     assert published + refused + preempted == len(goals), (published, refused, preempted)
     assert preempted > 0 and published >= 1
 
 
 @pytest.mark.slow
 def test_200_calls_from_4_processes_are_all_answered_within_30s(planner):
-    report = concurrent_calls(4, 50, 30.0, START, GOAL)
+    report = concurrent_calls(4, 50, 30.0, START, GOAL, service=f"{NS}/plan_path")
+    print(f"FIGURE 200 concurrent plan_path calls from 4 processes: {report.answered}/"
+          f"{report.sent} answered ({100 * report.answered / report.sent:.0f}%) within 30 s, "
+          f"by code {report.by_code}, slowest answer {report.max_latency_s:.2f} s")
     assert report.sent == 200 and report.answered == 200, report
     assert set(report.by_code) <= {"NONE", "OVERLOADED"}, report
     assert report.max_latency_s < 30.0
@@ -205,26 +210,42 @@ def test_memory_after_2000_goals_stays_within_10_percent(driver, planner):
         assert goal_burst(driver, goals, goal_topic=f"{NS}/goal_pose",
                           plan_topic=f"{NS}/plan").last_goal_planned
     after = rss_bytes(pid)
+    print(f"FIGURE node RSS after 2000 goals: {before / 2**20:.1f} -> {after / 2**20:.1f} MiB "
+          f"({100 * (after / before - 1):+.1f}%; target within 10%)")
     assert after <= 1.10 * before, f"RSS {before / 2**20:.1f} -> {after / 2**20:.1f} MiB"
 
 
 @pytest.mark.slow
 def test_huge_map_is_refused_and_memory_comes_back(driver, planner, map_pub):
+    """The issue's case: a 10000x10000 map on ``map``, then a small map replaces it."""
     pid = planner.proc.pid
     client = driver.create_client(PlanPath, f"{NS}/plan_path")
+    assert _call(driver, client, START, GOAL).error_code == R.NONE
     start_rss = rss_bytes(pid)
     side = 10_000
     data = bytearray(side * side)
     data[side // 2::side] = b"\x64" * side  # one wall
     huge = _grid_msg(side, side, 0.05, data=bytes(data))
     del data
-    answer = _call(driver, client, (1.0, 1.0), (400.0, 400.0), huge)
-    assert answer.error_code == R.INVALID_MAP and "max_map_cells" in answer.error_msg
     map_pub.publish(huge)
-    del huge
+    # Until the huge map is refused, the old map stays in use and plans go on.
+    spin_until(driver, lambda: False, 5.0)
+    assert _call(driver, client, START, GOAL).error_code == R.NONE
+    after_topic = rss_bytes(pid)
     map_pub.publish(conv.occupancy_map_to_msg(paper_map()))  # a small map replaces it
     assert spin_until(driver, lambda: _call(driver, client, START, GOAL).error_code == R.NONE,
                       TIMEOUT)
     end_rss = rss_bytes(pid)
+    # The same map inside a plan_path request (another DDS reader, which keeps its own buffer).
+    answer = _call(driver, client, (1.0, 1.0), (400.0, 400.0), huge)
+    assert answer.error_code == R.INVALID_MAP and "max_map_cells" in answer.error_msg
+    del huge
+    assert _call(driver, client, START, GOAL).error_code == R.NONE
+    after_request = rss_bytes(pid)
+    print(f"FIGURE huge map 10000x10000 on 'map': refused INVALID_MAP; node RSS "
+          f"{start_rss / 2**20:.0f} MiB at start, {after_topic / 2**20:.0f} after it, "
+          f"{end_rss / 2**20:.0f} after a small map replaced it ({end_rss / start_rss:.2f}x; "
+          f"target <= 1.5x); the same map in a plan_path request: INVALID_MAP, RSS then "
+          f"{after_request / 2**20:.0f} MiB ({after_request / start_rss:.2f}x)")
     assert end_rss <= 1.5 * start_rss, f"RSS {start_rss / 2**20:.0f} -> {end_rss / 2**20:.0f}"
     driver.destroy_client(client)

@@ -86,6 +86,10 @@ class _Call:
         self.ran = False
 
 
+def _done_job() -> None:
+    """What a call's job becomes once it ran (the job and its request are released)."""
+
+
 @dataclass(frozen=True)
 class _Goal:
     """The newest goal: its sequence number, plan job and delivery."""
@@ -210,6 +214,8 @@ class PlanWorker:
                 self._run_call(item)
             else:
                 self._run_goal(item)
+            # Drop the job before waiting: it holds the request (maybe a 100 MB map).
+            del item
 
     def _run_call(self, item: _Call) -> None:
         try:
@@ -218,6 +224,7 @@ class PlanWorker:
         except BaseException as exc:  # noqa: BLE001 - handed to the caller's thread
             item.error = exc
         finally:
+            item.job = _done_job
             with self._cond:
                 self._outstanding -= 1
                 self._counts["calls_done"] += 1

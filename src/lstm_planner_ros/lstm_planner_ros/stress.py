@@ -31,7 +31,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 from lstm_planner_ros import conversions as conv
 from lstm_planner_ros.cli_common import spin_until
-from lstm_planner_ros.qos import PLAN_QOS
+from lstm_planner_ros.qos import PLAN_QOS, SERVICE_QOS
 
 # The burst publisher keeps every goal until the node has it (a depth-10 one drops them).
 BURST_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=5000,
@@ -90,7 +90,9 @@ def run_client(calls: int, timeout_s: float, start: tuple[float, float],
     rclpy.init()
     node = Node(f"stress_client_{os.getpid()}")
     try:
-        client = node.create_client(PlanPath, service)
+        # A client's answers wait in its own reader: rmw's default service QoS keeps 10, and
+        # with more calls in flight the oldest answers would be overwritten unread.
+        client = node.create_client(PlanPath, service, qos_profile=SERVICE_QOS)
         if not client.wait_for_service(timeout_sec=30.0):
             raise RuntimeError(f"no {service} service within 30 s")
         sent_at = []
@@ -124,11 +126,13 @@ def run_client(calls: int, timeout_s: float, start: tuple[float, float],
 
 def concurrent_calls(processes: int, calls_each: int, timeout_s: float,
                      start: tuple[float, float], goal: tuple[float, float],
-                     env: dict[str, str] | None = None) -> CallReport:
+                     service: str = "plan_path", env: dict[str, str] | None = None
+                     ) -> CallReport:
     """``processes`` client processes, ``calls_each`` concurrent calls each; the totals."""
     command = [sys.executable, "-m", "lstm_planner_ros.stress", "client",
                "--calls", str(calls_each), "--timeout", str(timeout_s),
-               "--start", str(start[0]), str(start[1]), "--goal", str(goal[0]), str(goal[1])]
+               "--start", str(start[0]), str(start[1]), "--goal", str(goal[0]), str(goal[1]),
+               "--service", service]
     procs = [subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                               env=dict(os.environ if env is None else env), text=True)
              for _ in range(processes)]
@@ -196,9 +200,10 @@ def main(argv: list[str] | None = None) -> int:
     client.add_argument("--timeout", type=float, default=30.0)
     client.add_argument("--start", nargs=2, type=float, default=(-0.75, 0.75))
     client.add_argument("--goal", nargs=2, type=float, default=(0.8, -0.8))
+    client.add_argument("--service", default="plan_path")
     args = parser.parse_args(argv)
     print(json.dumps(run_client(args.calls, args.timeout, tuple(args.start),
-                                tuple(args.goal))))
+                                tuple(args.goal), args.service)))
     return 0
 
 
