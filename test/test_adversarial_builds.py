@@ -159,21 +159,34 @@ def _hostile_models(directory: Path, marker: Path) -> dict[str, Path]:
     return files
 
 
-def test_hostile_model_files_are_refused_without_running_anything(tmp_path):
+def _run_cli(args: list[str], capsys: pytest.CaptureFixture) -> tuple[int, str]:
+    """``lstm-planner ARGS`` in this process (an uncaught exception fails the test)."""
+    from lstm_planner_core.cli import main
+    try:
+        code = main(args)
+    except SystemExit as exc:  # argparse's usage errors
+        code = int(exc.code or 0)
+    return code, capsys.readouterr().err
+
+
+def test_hostile_model_files_are_refused_without_running_anything(tmp_path, capsys):
     marker = tmp_path / "code_ran"
     files = _hostile_models(tmp_path, marker)
     map_yaml = ROOT / "models" / "paper" / "maps" / "map_00.yaml"
+    plan = ["plan", "--map", str(map_yaml), "--start", "-0.75", "0.75", "--goal", "0.8", "-0.8"]
     for name, path in files.items():
-        result = subprocess.run([str(CLI), "plan", "--map", str(map_yaml), "--start", "-0.75",
-                                 "0.75", "--goal", "0.8", "-0.8", "--model", str(path)],
-                                capture_output=True, text=True, timeout=120)
-        assert result.returncode == 2, (name, result.stderr)
-        assert "Traceback" not in result.stderr, (name, result.stderr)
-        errors = [line for line in result.stderr.splitlines() if "error:" in line]
-        assert len(errors) == 1, (name, result.stderr)
+        code, err = _run_cli([*plan, "--model", str(path)], capsys)
+        assert code == 2, (name, err)
+        errors = [line for line in err.splitlines() if "error:" in line]
+        assert len(errors) == 1, (name, err)
         assert "not a checkpoint of this project" in errors[0] \
             or "not an lstm-planner checkpoint" in errors[0], (name, errors[0])
-        assert "weights_only" not in result.stderr, (name, result.stderr)
+        assert "weights_only" not in err, (name, err)
+    # The console script itself, once: the same one line, no traceback.
+    result = subprocess.run([str(CLI), *plan, "--model", str(files["pickle"])],
+                            capture_output=True, text=True, timeout=120)
+    assert result.returncode == 2 and "Traceback" not in result.stderr, result.stderr
+    assert "not a checkpoint of this project" in result.stderr
     assert not marker.exists(), "a model file ran code"
 
 
@@ -248,19 +261,28 @@ def _bad_cli_inputs(d: Path) -> list[list[str]]:
     return cases
 
 
-def test_malformed_cli_inputs_give_one_line_and_exit_2(tmp_path):
+def test_malformed_cli_inputs_give_one_line_and_exit_2(tmp_path, capsys):
     for name, payload in _BAD_MAP_FILES.items():
         (tmp_path / name).write_bytes(payload)
+    cases = _bad_cli_inputs(tmp_path)
     tracebacks = 0
-    for args in _bad_cli_inputs(tmp_path):
+    for args in cases:
+        try:
+            code, err = _run_cli(args, capsys)
+        except Exception:  # noqa: BLE001 - counted, then the test fails below
+            tracebacks += 1
+            raise
+        assert code == 2, (args, code, err)
+        errors = [line for line in err.splitlines() if "error:" in line]
+        assert len(errors) == 1, (args, err)
+    # The console script itself on the issue's cases: one line, no traceback, exit 2.
+    for args in (cases[0], ["plan", "--map", str(tmp_path / "res300.yaml"), "--start", "0",
+                            "0", "--goal", "0", "0"]):
         result = subprocess.run([str(CLI), *args], capture_output=True, text=True, timeout=120)
         tracebacks += "Traceback" in result.stderr
-        assert "Traceback" not in result.stderr, (args, result.stderr)
-        assert result.returncode == 2, (args, result.returncode, result.stderr)
-        errors = [line for line in result.stderr.splitlines() if "error:" in line]
-        assert len(errors) == 1, (args, result.stderr)
-    print(f"FIGURE malformed CLI inputs: {len(_bad_cli_inputs(tmp_path))} cases, {tracebacks} "
-          "tracebacks, every one exit code 2 with one error line")
+        assert result.returncode == 2 and "Traceback" not in result.stderr, result.stderr
+    print(f"FIGURE malformed CLI inputs: {len(cases)} cases, {tracebacks} tracebacks, every "
+          "one exit code 2 with one error line")
 
 
 def test_internal_errors_keep_their_traceback():
