@@ -26,6 +26,10 @@ from PIL import Image
 from lstm_planner_core.map_limits import MapLimitError, MapLimits
 from lstm_planner_core.occupancy_map import MapError, OccupancyMap
 
+# A map YAML is a few lines; larger files are refused before parsing (PyYAML's pure-Python
+# scanner is quadratic in bracket nesting).
+_MAX_YAML_BYTES = 1 << 16
+_YAML_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
 TRINARY_FREE = 254
 TRINARY_OCCUPIED = 0
 TRINARY_UNKNOWN = 205
@@ -103,8 +107,12 @@ def load_map(yaml_path: str | os.PathLike, limits: MapLimits = MapLimits()) -> O
 def _read_meta(path: Path) -> dict:
     """The YAML mapping of a map file, with its required keys."""
     try:
-        with open(path, encoding="utf-8") as f:
-            meta = yaml.safe_load(f)
+        with open(path, "rb") as f:
+            raw = f.read(_MAX_YAML_BYTES + 1)
+        if len(raw) > _MAX_YAML_BYTES:
+            raise MapError(f"map file {path} is larger than {_MAX_YAML_BYTES} bytes; a map "
+                           "description is a few lines")
+        meta = yaml.load(raw.decode("utf-8"), Loader=_YAML_LOADER)
     except OSError as exc:
         raise MapError(f"cannot read map file {path}: {exc.strerror or exc}") from exc
     except (yaml.YAMLError, UnicodeDecodeError, RecursionError) as exc:
