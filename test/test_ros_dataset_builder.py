@@ -225,5 +225,7 @@ def test_hostile_goals_touch_nothing_outside_the_data_root(driver, builder, data
     inside = str(data_root / "capped")
     logs = str(data_root.parent / "logs")  # the node's own log file, written as it runs
     outside_changes = sorted(p for p in changed if not p.startswith((inside, logs)))
+    print(f"FIGURE hostile builder goals: {len(hostile) + 3} goals, {len(outside_changes)} "
+          "files written or deleted outside the data root (or foreign files inside it)")
     assert outside_changes == [], f"files written or deleted elsewhere: {outside_changes}"
     assert not (data_root / "too_big").exists()
