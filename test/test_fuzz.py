@@ -160,7 +160,8 @@ def map_files(draw):
         keys.pop(key, None)  # missing keys
     text = "\n".join(f"{k}: {v}" for k, v in keys.items()) + "\n"
     if draw(st.integers(0, 9)) == 0:
-        text = draw(st.one_of(st.text(max_size=80), st.just("[" * 300 + "]" * 300), st.just("[" * 40000)))
+        text = draw(st.one_of(st.text(max_size=80), st.just("[" * 300 + "]" * 300),
+                              st.just("[" * 40000)))
     kind = draw(st.sampled_from(["pgm", "png", "garbage", "header_only", "truncated"]))
     width, height = draw(st.integers(1, 30)), draw(st.integers(1, 30))
     pixels = np.frombuffer(draw(st.binary(min_size=width * height, max_size=width * height)),
