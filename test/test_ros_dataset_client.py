@@ -27,8 +27,11 @@ TIMEOUT_S = 60.0
 def builder(tmp_path_factory: pytest.TempPathFactory) -> Iterator[NodeProcess]:
     """dataset_builder_node, running for the module's tests."""
     log = tmp_path_factory.mktemp("logs") / "dataset_builder_node.log"
+    root = tmp_path_factory.mktemp("data_root")
     proc = NodeProcess(installed_executable(INSTALL, "dataset_builder_node"),
-                       ["--ros-args", "-r", "map:=client_map"], log)
+                       ["--ros-args", "-r", "map:=client_map", "-p", f"data_root:={root}"],
+                       log)
+    proc.data_root = root  # type: ignore[attr-defined]
     yield proc
     status = proc.close(timeout_s=30.0)
     assert status == 0, f"node did not exit cleanly ({status}):\n{proc.output()}"
@@ -39,8 +42,8 @@ def _client(*args: str) -> list[str]:
 
 
 def test_dataset_client_builds_and_shows_progress(builder, tmp_path):
-    out = tmp_path / "tiny"
-    res = subprocess.run(_client("--out", str(out), "--maps", "2", "--pairs", "4",
+    out = builder.data_root / "tiny"
+    res = subprocess.run(_client("--name", "tiny", "--maps", "2", "--pairs", "4",
                                  "--teacher", "shortest_clearance", "--workers", "1",
                                  "--seed", "5", "--no-progress", "--timeout", "30"),
                          capture_output=True, text=True, timeout=120, env=dict(os.environ))
@@ -52,21 +55,21 @@ def test_dataset_client_builds_and_shows_progress(builder, tmp_path):
 
 
 def test_dataset_client_rejects_negative_counts_before_sending(tmp_path):
-    res = subprocess.run(_client("--out", str(tmp_path / "x"), "--maps", "-1"),
+    res = subprocess.run(_client("--name", "x", "--maps", "-1"),
                          capture_output=True, text=True, timeout=60)
     assert res.returncode == 1 and "--maps must be >= 0" in res.stderr
 
 
 def test_dataset_client_without_server_says_so(tmp_path):
     env = dict(os.environ, ROS_DOMAIN_ID=str((int(os.environ["ROS_DOMAIN_ID"]) + 1) % 100))
-    res = subprocess.run(_client("--out", str(tmp_path / "x"), "--timeout", "1"),
+    res = subprocess.run(_client("--name", "x", "--timeout", "1"),
                          capture_output=True, text=True, timeout=60, env=env)
     assert res.returncode == 2 and "not found within 1 s" in res.stderr
 
 
 def test_ctrl_c_cancels_the_build_on_the_node(builder, tmp_path):
-    out = tmp_path / "long"
-    proc = subprocess.Popen(_client("--out", str(out), "--maps", "200", "--pairs", "20",
+    out = builder.data_root / "long"
+    proc = subprocess.Popen(_client("--name", "long", "--maps", "200", "--pairs", "20",
                                     "--teacher", "shortest_clearance", "--workers", "1",
                                     "--no-progress", "--timeout", "30"),
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)

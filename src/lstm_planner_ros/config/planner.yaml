@@ -44,6 +44,13 @@ planner_node:
     # initialpose are refused.
     use_default_start: true
     default_start: [-0.75, 0.75]
+    # Maps (on `map` or in a plan_path request) with more cells than this (width * height) are
+    # refused with INVALID_MAP before they are copied (default 4096 * 4096); so are
+    # resolutions below 1 mm/cell and maps reaching beyond 1e7 m.
+    max_map_cells: 16777216
+    # plan_path calls waiting or being planned at once at most; one beyond it is answered at
+    # once with OVERLOADED. Sizes the executor (this + 4 threads). Read at start-up only.
+    max_queued_requests: 32
     # --- Nav2 (docs/NAV2.md) ---
     # Serve nav2_msgs/action/ComputePathToPose on compute_path_to_pose when nav2_msgs is
     # importable (a log line says when it is not). Read at start-up only.
@@ -71,8 +78,8 @@ planner_node:
     start_escape_max_distance: 0.5
     # Replan the active path (the last goal's) when a new map or costmap makes it collide.
     replan_on_map_change: true
-    # Network recalls per replan before repair (1..8; 0: network_attempts): a moved obstacle
-    # is new to the network, so one recall and then repair is about twice as fast.
+    # Network recalls per replan before the search (1..8; 0: network_attempts): a moved obstacle
+    # is new to the network, so one recall and then the search is faster.
     replan_network_attempts: 1
     # Replans at least this far apart (s, 0: no limit).
     replan_min_interval: 0.1

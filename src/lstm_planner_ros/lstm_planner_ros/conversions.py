@@ -21,6 +21,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from builtin_interfaces.msg import Duration, Time
 from geometry_msgs.msg import Pose, PoseStamped, PoseWithCovarianceStamped, Quaternion
+from lstm_planner_core.map_limits import MapLimits
 from lstm_planner_core.occupancy_map import MapError, OccupancyMap
 from lstm_planner_core.planner_types import PlanResult, PlanStatus
 from lstm_planner_msgs.action import BuildDataset
@@ -47,19 +48,32 @@ class ConversionError(ValueError):
 
 # --- maps ----------------------------------------------------------------------------------
 
-def occupancy_map_from_msg(msg: OccupancyGrid) -> OccupancyMap:
+def occupancy_map_from_msg(msg: OccupancyGrid,
+                           limits: MapLimits | None = None) -> OccupancyMap:
     """The core map of an OccupancyGrid, validated.
 
+    Args:
+        msg: the message.
+        limits: size, resolution and extent limits, checked before the grid is copied
+            (None: the defaults of :class:`MapLimits`).
+
     Raises:
-        ConversionError (code INVALID_MAP): empty grid, ``len(data) != width * height``,
-            non-finite or non-positive resolution, non-finite origin, an origin with non-zero
-            yaw (or roll/pitch, or a non-unit quaternion), or values outside -1..100.
+        ConversionError (code INVALID_MAP): empty grid, more cells than the limits allow,
+            ``len(data) != width * height``, non-finite or non-positive resolution or one
+            outside the limits, non-finite origin or an extent beyond the limits, an origin
+            with non-zero yaw (or roll/pitch, or a non-unit quaternion), or values outside
+            -1..100.
     """
     info = msg.info
     width, height = int(info.width), int(info.height)
     code = PlanPath.Response.INVALID_MAP
+    limits = limits if limits is not None else MapLimits()
     if width <= 0 or height <= 0:
         raise ConversionError(f"map is empty ({width}x{height} cells)", code)
+    try:
+        limits.check_size(width, height)
+    except MapError as exc:
+        raise ConversionError(str(exc), code) from exc
     if len(msg.data) != width * height:
         raise ConversionError(
             f"map data has {len(msg.data)} cells but width*height = {width}*{height} = "
@@ -75,6 +89,10 @@ def occupancy_map_from_msg(msg: OccupancyGrid) -> OccupancyMap:
     ox, oy = float(origin.position.x), float(origin.position.y)
     if not (math.isfinite(ox) and math.isfinite(oy)):
         raise ConversionError(f"map origin must be finite, got ({ox}, {oy})", code)
+    try:
+        limits.check_geometry(width, height, resolution, (ox, oy))
+    except MapError as exc:
+        raise ConversionError(str(exc), code) from exc
     try:
         yaw = yaw_from_quaternion(origin.orientation, planar_only=True)
     except ConversionError as exc:
@@ -324,12 +342,13 @@ class DatasetBuildRequest:
     """The typed form of a BuildDataset goal.
 
     Attributes:
-        output_dir: the dataset directory.
+        dataset_name: the dataset's relative name inside the builder's data root (not yet
+            checked; see :mod:`lstm_planner_ros.dataset_goals`).
         config: the core's build configuration.
         num_random_maps: random maps to build on; 0 means the maps received on ``map``.
     """
 
-    output_dir: str
+    dataset_name: str
     config: DatasetConfig
     num_random_maps: int
 
@@ -338,13 +357,13 @@ def dataset_request_from_goal(goal: BuildDataset.Goal) -> DatasetBuildRequest:
     """Validate a BuildDataset goal into a core build configuration (as the CLI builds it).
 
     Raises:
-        ConversionError: empty output_dir, unknown teacher, or a value the core rejects.
+        ConversionError: empty dataset_name, unknown teacher, or a value the core rejects.
     """
     from lstm_planner_core.dataset import DatasetConfig
     from lstm_planner_core.expert import ExpertConfig, Teacher, default_clearance_m
-    output_dir = goal.output_dir.strip()
-    if not output_dir:
-        raise ConversionError("output_dir is empty")
+    dataset_name = goal.dataset_name.strip()
+    if not dataset_name:
+        raise ConversionError("dataset_name is empty")
     try:
         teacher = Teacher(goal.teacher.strip() or Teacher.RRT_PAPER.value)
     except ValueError as exc:
@@ -356,7 +375,7 @@ def dataset_request_from_goal(goal: BuildDataset.Goal) -> DatasetBuildRequest:
                                seed=int(goal.seed), workers=int(goal.workers))
     except (TypeError, ValueError) as exc:
         raise ConversionError(str(exc)) from exc
-    return DatasetBuildRequest(output_dir, config, int(goal.num_random_maps))
+    return DatasetBuildRequest(dataset_name, config, int(goal.num_random_maps))
 
 
 def progress_to_feedback(progress: BuildProgress) -> BuildDataset.Feedback:

@@ -1,12 +1,12 @@
 """dataset_client: send one ``build_dataset`` goal to dataset_builder_node, show its progress,
 cancel it on Ctrl-C.
 
-    dataset_client --out data/ros_v1 --maps 10 --pairs 100           # 10 random maps
-    dataset_client --out data/ros_v1 --maps 0 --pairs 100             # the maps received
-    dataset_client --out data/ros_v1 --teacher shortest_clearance --workers 2 --no-progress
+    dataset_client --name ros_v1 --maps 10 --pairs 100           # 10 random maps
+    dataset_client --name ros_v1 --maps 0 --pairs 100             # the maps received
+    dataset_client --name ros_v1 --teacher shortest_clearance --workers 2 --no-progress
 
-The goal's fields are lstm_planner_msgs/action/BuildDataset's (``--out`` fills
-``output_dir``). Ctrl-C asks the node to cancel and waits for its answer (a cancelled build
+The goal's fields are lstm_planner_msgs/action/BuildDataset's (``--name`` fills
+``dataset_name``: a relative name inside the node's ``data_root`` parameter). Ctrl-C asks the node to cancel and waits for its answer (a cancelled build
 resumes when the same goal is sent again). Exit status 0 when the dataset is complete, 3 when
 the node aborted the build (the reason is printed), 130 when cancelled, 2 when the action
 server is not found or does not answer in time.
@@ -39,9 +39,9 @@ def build_parser() -> argparse.ArgumentParser:
     defaults = BuildDataset.Goal()
     parser = argparse.ArgumentParser(prog=NAME, description=__doc__,
                                      formatter_class=DefaultsHelpFormatter)
-    parser.add_argument("--out", required=True, metavar="DIR",
-                        help="dataset directory the node writes (output_dir); a finished or "
-                             "interrupted build there is resumed")
+    parser.add_argument("--name", required=True, metavar="NAME",
+                        help="the dataset's name inside the node's data_root (dataset_name); "
+                             "a finished or interrupted build of that name is resumed")
     parser.add_argument("--maps", type=int, default=defaults.num_random_maps,
                         help="random maps to generate; 0 = the maps the node received on map")
     parser.add_argument("--pairs", type=int, default=defaults.pairs_per_map,
@@ -71,7 +71,7 @@ def build_goal(args: argparse.Namespace) -> BuildDataset.Goal:
                         ("--seed", args.seed), ("--workers", args.workers)):
         if value < 0:
             raise ValueError(f"{flag} must be >= 0, got {value}")
-    return BuildDataset.Goal(output_dir=str(args.out), num_random_maps=args.maps,
+    return BuildDataset.Goal(dataset_name=str(args.name), num_random_maps=args.maps,
                              pairs_per_map=args.pairs, teacher=args.teacher, seed=args.seed,
                              workers=args.workers)
 

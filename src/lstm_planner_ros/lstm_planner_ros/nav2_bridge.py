@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
+from contextlib import AbstractContextManager, nullcontext
 from dataclasses import dataclass, replace
 from typing import Any
 
@@ -27,7 +28,7 @@ import numpy as np
 from geometry_msgs.msg import PoseWithCovarianceStamped
 from lstm_planner_core.costmap import lethal_cells, obstacle_cells, planning_map_from_costmap
 from lstm_planner_core.occupancy_map import BlockingConfig, OccupancyMap
-from lstm_planner_core.planner import LearnedPlanner
+from lstm_planner_core.planner import LearnedPlanner, PlannerConfig
 from lstm_planner_core.planner_types import PlanResult, PlanStatus
 from lstm_planner_core.replanning import ActivePath, ReplanDecision, ReplanPolicy
 from lstm_planner_core.start_escape import EscapedPlan, plan_with_escape
@@ -74,7 +75,8 @@ class Nav2Bridge:
 
     def __init__(self, node: Node, plan: PlanFn, planner: Callable[[], LearnedPlanner],
                  blocking: Callable[[], BlockingConfig],
-                 publish_plan: Callable[[Path], None]) -> None:
+                 publish_plan: Callable[[Path], None],
+                 plan_lock: AbstractContextManager[Any] | None = None) -> None:
         """Declare the Nav2 parameters, open the costmap and pose topics and the action.
 
         Args:
@@ -83,6 +85,8 @@ class Nav2Bridge:
             planner: the node's current planner (replans reuse its proposer and model).
             blocking: the node's current blocking config.
             publish_plan: publishes a path on ``plan``.
+            plan_lock: held around the replanner's planning (the node's own planning lock,
+                so that one plan runs at a time whoever calls).
 
         Raises:
             ValueError: invalid start-up values of the Nav2 parameters.
@@ -90,7 +94,8 @@ class Nav2Bridge:
         self._node = node
         self._plan_fn = plan
         self._planner = planner
-        self._replanner: tuple[LearnedPlanner, int, LearnedPlanner] | None = None
+        self._replanner: tuple[LearnedPlanner, PlannerConfig, LearnedPlanner] | None = None
+        self._plan_lock = plan_lock if plan_lock is not None else nullcontext()
         self._blocking = blocking
         self._publish_plan = publish_plan
         defaults = nav2_default_values()
@@ -306,12 +311,13 @@ class Nav2Bridge:
         attempts = self.settings.replan_network_attempts
         if attempts == 0 or attempts == base.config.network_attempts:
             return self._plan_fn(occupancy, start, goal, None)
+        config = replace(base.config, network_attempts=attempts)
         if self._replanner is None or self._replanner[0] is not base \
-                or self._replanner[1] != attempts:
-            config = replace(base.config, network_attempts=attempts)
-            self._replanner = (base, attempts, LearnedPlanner(base.proposer, config))
+                or self._replanner[1] != config:
+            self._replanner = (base, config, LearnedPlanner(base.proposer, config))
         try:
-            return self._replanner[2].plan(occupancy, start, goal)
+            with self._plan_lock:
+                return self._replanner[2].plan(occupancy, start, goal)
         except Exception as exc:  # noqa: BLE001 - bad input must never kill the node
             self._node.get_logger().error(f"planner raised {type(exc).__name__}: {exc}")
             return PlanResult(status=PlanStatus.UNKNOWN,

@@ -14,11 +14,17 @@ The node converts messages (lstm_planner_ros.conversions), validates what the co
 about (frames, a missing map or start), calls ``LearnedPlanner.plan`` and converts the answer.
 Bad input is answered (an error code on the service, a warning log line on the topics) and the
 node keeps serving. The model is loaded once at start-up; without it the node does not start.
+
+Concurrency (lstm_planner_ros.plan_service): one thread plans. plan_path calls queue for it up
+to ``max_queued_requests``; beyond that a call is answered at once with OVERLOADED. On
+``goal_pose`` the newest goal preempts older ones (counted and logged); its plan is published.
+Maps beyond ``max_map_cells`` (or finer than 1 mm/cell) are refused with INVALID_MAP.
 """
 
 from __future__ import annotations
 
 import sys
+import threading
 from dataclasses import dataclass
 from typing import Any
 
@@ -28,12 +34,14 @@ from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped
 from lstm_planner_core.occupancy_map import OccupancyMap
 from lstm_planner_core.planner import LearnedPlanner, ModelLoadError, PlannerConfig
 from lstm_planner_core.planner_types import PlanResult, PlanStatus
+from lstm_planner_core.start_escape import EscapedPlan
 from lstm_planner_msgs.srv import PlanPath
 from nav_msgs.msg import OccupancyGrid, Path
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.exceptions import (InvalidParameterTypeException, InvalidParameterValueException,
                               ParameterException)
-from rclpy.executors import ExternalShutdownException
+from rclpy.callback_groups import ReentrantCallbackGroup
+from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
@@ -43,7 +51,8 @@ from lstm_planner_ros.nav2_params import NAV2_PARAMETERS
 from lstm_planner_ros.parameters import (PLANNER_PARAMETERS, PlannerNodeSettings,
                                          default_values, model_load_hint,
                                          planner_settings_from_values)
-from lstm_planner_ros.qos import MAP_QOS, PLAN_QOS, POSE_QOS
+from lstm_planner_ros.plan_service import SPARE_THREADS, Admission, PlanWorker
+from lstm_planner_ros.qos import GOAL_QOS, MAP_QOS, PLAN_QOS, POSE_QOS, SERVICE_QOS
 
 NODE_NAME = "planner_node"
 # Edge (cells) of the empty map planned on once at start-up.
@@ -80,11 +89,17 @@ class PlannerNode(Node):
             raise
         self._map: OccupancyMap | None = None
         self._start: _Start | None = None
+        # One plan at a time, whoever calls (topics, service, the Nav2 action, replans).
+        self._plan_lock = threading.RLock()
+        self._preempted_logged = 0  # preempted goals already reported in a log line
+        self._worker = PlanWorker(self._settings.max_queued_requests, on_goal_error=lambda exc:
+                                  self.get_logger().error(f"goal planning raised {exc!r}"))
         # Costmap, robot pose, start escape, replanning and compute_path_to_pose.
         try:
             self._nav2 = Nav2Bridge(self, self._plan, lambda: self._planner,
                                     lambda: self.config.blocking,
-                                    lambda msg: self._plan_pub.publish(msg))
+                                    lambda msg: self._plan_pub.publish(msg),
+                                    plan_lock=self._plan_lock)
         except (ValueError, ParameterException) as exc:
             self.destroy_node()
             raise StartupError(f"invalid parameter: {exc}") from exc
@@ -95,8 +110,10 @@ class PlannerNode(Node):
         # initialpose before goal_pose: when both are pending, the start is taken first.
         self.create_subscription(PoseWithCovarianceStamped, "initialpose", self._on_start,
                                  POSE_QOS)
-        self.create_subscription(PoseStamped, "goal_pose", self._on_goal, POSE_QOS)
-        self.create_service(PlanPath, "plan_path", self._on_plan_path)
+        self.create_subscription(PoseStamped, "goal_pose", self._on_goal, GOAL_QOS)
+        # Reentrant: calls wait for the planning thread in executor threads of their own.
+        self.create_service(PlanPath, "plan_path", self._on_plan_path, qos_profile=SERVICE_QOS,
+                            callback_group=ReentrantCallbackGroup())
         self.get_logger().info(
             f"ready: model {self._settings.model_path}; waiting for a map on "
             f"'{self.resolve_topic_name('map')}', goals on "
@@ -195,7 +212,7 @@ class PlannerNode(Node):
     def _on_map(self, msg: OccupancyGrid) -> None:
         """Keep the latest valid map; a bad one is logged and the previous map kept."""
         try:
-            occupancy = conv.occupancy_map_from_msg(msg)
+            occupancy = conv.occupancy_map_from_msg(msg, self._settings.map_limits)
         except conv.ConversionError as exc:
             keep = "keeping the previous map" if self._map is not None else "no map yet"
             self.get_logger().error(
@@ -237,8 +254,22 @@ class PlannerNode(Node):
         except conv.ConversionError as exc:
             self._log_goal_refused(exc.code, str(exc))
             return
-        planned = self._nav2.plan(occupancy, start_xy, goal_xy)
+        # Newest goal wins: planned on the planning thread; a newer goal preempts this one.
+        self._worker.submit_goal(lambda: self._nav2.plan(occupancy, start_xy, goal_xy),
+                                 lambda planned: self._publish_goal_plan(planned, occupancy,
+                                                                         goal_xy))
+
+    def _publish_goal_plan(self, planned: EscapedPlan, occupancy: OccupancyMap,
+                           goal_xy: np.ndarray) -> None:
+        """Publish the plan of the newest goal (or log why there is none)."""
         result = planned.result
+        stats = self._worker.stats()
+        preempted = stats.goals_preempted - self._preempted_logged
+        self._preempted_logged = stats.goals_preempted
+        if preempted:
+            self.get_logger().info(
+                f"{preempted} older goal(s) preempted by newer ones (newest goal wins; "
+                f"{stats.goals_preempted} of {stats.goals_received} goals so far)")
         if not result.ok:
             self._log_goal_refused(int(result.status), result.message)
             return
@@ -268,6 +299,24 @@ class PlannerNode(Node):
 
     def _on_plan_path(self, request: PlanPath.Request,
                       response: PlanPath.Response) -> PlanPath.Response:
+        """Queue one PlanPath request for the planning thread; OVERLOADED at once when full."""
+        outcome = self._worker.call(lambda: self._answer_plan_path(request, response))
+        if outcome.admission is Admission.DONE:
+            return outcome.value
+        frame = self._map.frame_id if self._map is not None else conv.DEFAULT_MAP_FRAME
+        if outcome.admission is Admission.OVERLOADED:
+            message = (f"overloaded: {self._worker.max_queued} plan_path calls are already "
+                       "waiting or being planned (max_queued_requests); retry later")
+            code = PlanPath.Response.OVERLOADED
+        else:
+            message, code = "the node is shutting down", PlanPath.Response.UNKNOWN
+        self.get_logger().warning(f"plan_path refused [{conv.status_name(code)}]: {message}",
+                                  throttle_duration_sec=1.0)
+        return conv.error_response(code, message, frame, self.get_clock().now().to_msg(),
+                                   response)
+
+    def _answer_plan_path(self, request: PlanPath.Request,
+                          response: PlanPath.Response) -> PlanPath.Response:
         """Answer one PlanPath request; every failure is an error code, never an exception."""
         stamp = self.get_clock().now().to_msg()
         try:
@@ -292,7 +341,7 @@ class PlannerNode(Node):
     def _request_map(self, msg: OccupancyGrid) -> OccupancyMap:
         """The map a request names: its own, or the latest received when it has none."""
         if not conv.is_empty_map(msg):
-            return conv.occupancy_map_from_msg(msg)
+            return conv.occupancy_map_from_msg(msg, self._settings.map_limits)
         if self._map is None:
             raise conv.ConversionError(
                 f"the request has no map and none was received on "
@@ -305,11 +354,25 @@ class PlannerNode(Node):
               allow_repair: bool | None) -> PlanResult:
         """Call the core planner; an unexpected exception becomes an UNKNOWN result."""
         try:
-            return self._planner.plan(occupancy, start_xy, goal_xy, allow_repair=allow_repair)
+            with self._plan_lock:  # one plan at a time, whoever calls
+                return self._planner.plan(occupancy, start_xy, goal_xy,
+                                          allow_repair=allow_repair)
         except Exception as exc:  # noqa: BLE001 - bad input must never kill the node
             self.get_logger().error(f"planner raised {type(exc).__name__}: {exc}")
             return PlanResult(status=PlanStatus.UNKNOWN,
                               message=f"planner error: {type(exc).__name__}: {exc}")
+
+    def destroy_node(self) -> None:
+        """Stop the planning thread, then the node."""
+        worker = getattr(self, "_worker", None)
+        if worker is not None:
+            worker.stop()
+        super().destroy_node()
+
+    @property
+    def executor_threads(self) -> int:
+        """Executor threads this node needs: one per queued call, plus spare ones."""
+        return self._settings.max_queued_requests + SPARE_THREADS
 
 
 def main(args: list[str] | None = None) -> int:
@@ -319,7 +382,9 @@ def main(args: list[str] | None = None) -> int:
     status = 0
     try:
         node = PlannerNode()
-        rclpy.spin(node)
+        executor = MultiThreadedExecutor(num_threads=node.executor_threads)
+        executor.add_node(node)
+        executor.spin()
     except StartupError as exc:
         rclpy.logging.get_logger(NODE_NAME).fatal(f"not starting: {exc}")
         status = 1
