@@ -228,7 +228,7 @@ _PLANNER: list[LearnedPlanner] = []
 def _planner() -> LearnedPlanner:
     if not _PLANNER:
         model = write_tiny_model(Path(tempfile.mkdtemp(prefix="fuzz-model-")))
-        config = PlannerConfig(repair_time_budget_s=0.02, fallback_time_budget_s=0.05,
+        config = PlannerConfig(repair_time_budget_s=0.05,
                                network_attempts=2)
         _PLANNER.append(LearnedPlanner.from_model_dir(model, config))
     return _PLANNER[0]

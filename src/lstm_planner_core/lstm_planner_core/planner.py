@@ -49,6 +49,7 @@ import numpy as np
 
 from lstm_planner_core.grid_search import SearchResult, SearchStatus
 from lstm_planner_core.map_context import MapCache, MapContext, map_digest, query_seed
+from lstm_planner_core.map_limits import MapLimitError
 from lstm_planner_core.network_policy import NetworkPolicy, decide, length_m
 from lstm_planner_core.occupancy_map import OccupancyMap
 from lstm_planner_core.planner_config import NetworkMode, PlannerConfig, PlannerConfigError
@@ -324,6 +325,10 @@ class LearnedPlanner:
         if not isinstance(occupancy, OccupancyMap):
             return None, f"map must be an OccupancyMap, got {type(occupancy).__name__}"
         try:
+            self.config.map_limits.check_map(occupancy)
+        except MapLimitError as exc:
+            return None, str(exc)
+        try:
             context = self._cache.get(occupancy, self.config.blocking)
         except ValueError as exc:
             return None, f"unusable map: {exc}"
@@ -467,6 +472,10 @@ class LearnedPlanner:
             sx, sy, gx, gy = float(start[0]), float(start[1]), float(goal[0]), float(goal[1])
         except (TypeError, ValueError):
             return None
+        try:
+            self.config.map_limits.check_map(occupancy)
+        except MapLimitError:
+            return None                        # the general path answers INVALID_MAP
         context = self._cache.get(occupancy, self.config.blocking)
         search = context.search
         if not search.native or context.blocked_everywhere:

@@ -8,6 +8,7 @@ import math
 import re
 from dataclasses import dataclass, field
 
+from lstm_planner_core.map_limits import MapLimits
 from lstm_planner_core.occupancy_map import BlockingConfig
 from lstm_planner_core.symmetric_recall import MAX_ATTEMPTS, check_attempts
 
@@ -69,6 +70,7 @@ class PlannerConfig:
         map_cache_mb: the cache's memory bound (MiB); the newest map always stays.
         recall_threads: CPU threads a batch's recall is split over (the paths do not depend
             on it; single queries always run on one).
+        map_limits: the maps accepted (size, resolution, extent); any other is INVALID_MAP.
         network_attempts: recalls per query at most: while the network's path collides, the
             query is recalled again on the map mirrored or rotated (start and goal alike, the
             path transformed back; :mod:`lstm_planner_core.symmetric_recall`), up to 8 in
@@ -88,6 +90,7 @@ class PlannerConfig:
     map_cache_mb: int = 1024
     recall_threads: int = 1
     network_attempts: int = MAX_ATTEMPTS
+    map_limits: MapLimits = field(default_factory=MapLimits)
 
     def __post_init__(self) -> None:
         _positive_float("goal_tolerance_m", self.goal_tolerance_m)
@@ -115,6 +118,8 @@ class PlannerConfig:
         _positive_int("map_cache_size", self.map_cache_size)
         _positive_int("map_cache_mb", self.map_cache_mb)
         _positive_int("recall_threads", self.recall_threads)
+        if not isinstance(self.map_limits, MapLimits):
+            raise PlannerConfigError(f"map_limits must be a MapLimits, got {self.map_limits!r}")
         try:
             check_attempts(self.network_attempts)
         except ValueError as exc:

@@ -261,6 +261,10 @@ def planner_settings_from_values(values: Mapping[str, Any],
     start = [float(v) for v in values["default_start"]]
     if len(start) != 2 or not all(math.isfinite(v) for v in start):
         raise ValueError(f"default_start must be two finite numbers [x, y], got {start}")
+    max_cells = int(values["max_map_cells"])
+    if max_cells < 1:
+        raise ValueError(f"max_map_cells must be >= 1, got {max_cells}")
+    limits = MapLimits(max_map_cells=max_cells)
     model_path = str(values["model_path"]).strip() or default_model_path()
     try:
         blocking = BlockingConfig(occupied_threshold=threshold,
@@ -272,19 +276,17 @@ def planner_settings_from_values(values: Mapping[str, Any],
                           blocking=blocking, repair=bool(values["repair_enabled"]),
                           repair_time_budget_s=budget, device=device,
                           shortcut_network=bool(values["shortcut_network_paths"]),
-                          network_mode=str(values["network_mode"]).strip())
+                          network_mode=str(values["network_mode"]).strip(),
+                          map_limits=limits)
     except (TypeError, ValueError) as exc:
         raise ValueError(str(exc)) from exc
     default_start = (start[0], start[1]) if bool(values["use_default_start"]) else None
-    max_cells = int(values["max_map_cells"])
-    if max_cells < 1:
-        raise ValueError(f"max_map_cells must be >= 1, got {max_cells}")
     queued = int(values["max_queued_requests"])
     if queued < 1:
         raise ValueError(f"max_queued_requests must be >= 1, got {queued}")
     return PlannerNodeSettings(model_path=model_path, planner=planner,
                                default_start_xy=default_start, torch_threads=threads,
-                               map_limits=MapLimits(max_map_cells=max_cells),
+                               map_limits=limits,
                                max_queued_requests=queued)
 
 
