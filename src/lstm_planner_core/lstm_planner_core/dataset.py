@@ -50,6 +50,7 @@ from __future__ import annotations
 
 import concurrent.futures as cf
 import dataclasses
+import functools
 import hashlib
 import json
 import multiprocessing
@@ -64,10 +65,12 @@ from typing import Any, Callable, Sequence
 import numpy as np
 
 from lstm_planner_core.collision import points_blocked, segments_blocked
+from lstm_planner_core.dataset_ray import BuildBackend
 from lstm_planner_core.environments import (GOAL_REGION, START_REGION, Box, Environment,
                                             EnvironmentConfig, generate_environment)
 from lstm_planner_core.expert import ExpertConfig, ExpertPlanner
 from lstm_planner_core.occupancy_map import BlockingConfig, OccupancyMap
+from lstm_planner_core.shard_io import npz_bytes
 
 FORMAT_VERSION = 1
 MANIFEST_NAME = "manifest.json"
@@ -435,6 +438,20 @@ def _pair_seed(config_seed: int, map_index: int, pair_index: int) -> int:
 
 def _build_shard(task: _ShardTask) -> dict | None:
     """Plan, filter and write one map's shard; the manifest entry, or None if stopped."""
+    shard = _shard_arrays(task)
+    return None if shard is None else write_shard(task, shard)
+
+
+def _shard_arrays(task: _ShardTask, report: Callable[[int, int], None] | None = None,
+                  should_stop: Callable[[], bool] | None = None
+                  ) -> dict[str, np.ndarray] | None:
+    """Plan and filter one map's paths: the shard's arrays, or None if stopped.
+
+    ``report(index, pairs_done)`` and ``should_stop()`` default to this process's worker state
+    (the pool's queue and cancel event); other backends pass their own.
+    """
+    report = report or _report
+    should_stop = should_stop or _should_stop
     cfg = task.config
     occupancy, obstacles, groups = _task_map(task)
     blocked = occupancy.blocked(cfg.blocking)
@@ -444,13 +461,13 @@ def _build_shard(task: _ShardTask) -> dict | None:
     expert = ExpertPlanner(occupancy, cfg.blocking, cfg.expert)
     solved: list[np.ndarray] = []
     for k in range(cfg.pairs_per_map):
-        if _should_stop():
+        if should_stop():
             return None
         result = expert.plan(starts[k], goals[k], seed=_pair_seed(cfg.seed, task.index, k))
         if result.ok:
             solved.append(result.path_m)
         if (k + 1) % _PROGRESS_EVERY == 0 or k + 1 == cfg.pairs_per_map:
-            _report(task.index, k + 1)
+            report(task.index, k + 1)
     node_counts = np.array([len(p) for p in solved], dtype=np.int32)
     paths = _filter_paths(solved, node_counts, cfg)
     paths = paths[_free_rows(occupancy, blocked, paths)]
@@ -465,9 +482,16 @@ def _build_shard(task: _ShardTask) -> dict | None:
     }
     if groups:  # only multi-box shapes; plain shards stay as they were
         shard["obstacle_groups"] = np.asarray(groups, dtype=np.int64)
+    return shard
+
+
+def write_shard(task: _ShardTask, shard: dict[str, np.ndarray]) -> dict:
+    """Write a shard's arrays atomically (reproducible bytes); its manifest entry."""
     path = Path(task.output_dir) / shard_name(task.index)
-    _write_atomic(path, lambda f: np.savez_compressed(f, **shard), binary=True)
-    return _shard_entry(path, task.index, task.map_seed, cfg.pairs_per_map, paths.shape)
+    data = npz_bytes(shard)
+    _write_atomic(path, lambda f: f.write(data), binary=True)
+    return _shard_entry(path, task.index, task.map_seed, int(shard["attempted"]),
+                        shard["paths"].shape)
 
 
 def _filter_paths(solved: list[np.ndarray], node_counts: np.ndarray,
@@ -718,7 +742,8 @@ def build_dataset(output_dir: str | os.PathLike, config: DatasetConfig,
                   maps: Sequence[OccupancyMap | Environment] | None = None,
                   progress: Callable[[BuildProgress], None] | None = None,
                   should_cancel: Callable[[], bool] | None = None,
-                  show_progress_bar: bool = True) -> BuildSummary:
+                  show_progress_bar: bool = True,
+                  backend: BuildBackend | None = None) -> BuildSummary:
     """Build (or resume) a dataset in ``output_dir``; see the module docstring.
 
     Args:
@@ -729,6 +754,8 @@ def build_dataset(output_dir: str | os.PathLike, config: DatasetConfig,
         progress: called with a :class:`BuildProgress` as work finishes.
         should_cancel: polled a few times a second; True stops the build cleanly.
         show_progress_bar: draw a tqdm bar (rate and ETA) on stderr.
+        backend: where the maps are planned: the local process pool (default) or Ray
+            (:mod:`lstm_planner_core.dataset_ray`); both write the same bytes.
 
     Returns:
         A :class:`BuildSummary`. Ctrl-C (in the main thread) also stops cleanly and returns
@@ -750,6 +777,9 @@ def build_dataset(output_dir: str | os.PathLike, config: DatasetConfig,
         if pending:
             workers = config.workers or os.cpu_count() or 1
             runner = _run_in_process if workers == 1 else _run_pool
+            if backend is not None and backend.kind == "ray":
+                from lstm_planner_core.dataset_ray import run_ray
+                runner = functools.partial(run_ray, backend)
             cancelled = runner(build, pending, min(workers, len(pending)),
                                should_cancel or (lambda: False))
         summary = build.summary(cancelled)
