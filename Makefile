@@ -33,10 +33,17 @@ build: $(STAMP)
 demo: setup
 	$(RUN) demo --out out/demo
 
-test: setup
+# Optional extras (the Ray dataset backend): installed for the tests, not by `make setup`.
+RAY_STAMP := $(VENV)/.requirements-ray-installed
+$(RAY_STAMP): requirements-ray.txt $(STAMP)
+	set -o pipefail; $(VENV)/bin/pip install --disable-pip-version-check -q \
+	  -r requirements-ray.txt 2>&1 | { grep -v "^WARNING: Location" || true; }
+	@touch $@
+
+test: setup $(RAY_STAMP)
 	$(RUN) python -m pytest test -q
 
-test-all: setup
+test-all: setup $(RAY_STAMP)
 	$(RUN) python -m pytest test -q -m "slow or not slow"
 
 bench: setup

@@ -33,6 +33,7 @@ def _positive_float(text: str) -> float:
 def _cmd_build(args: argparse.Namespace) -> int:
     # Imported here so that `lstm-planner --help` does not load OMPL.
     from lstm_planner_core.dataset import DatasetConfig, build_dataset
+    from lstm_planner_core.dataset_ray import BuildBackend
     from lstm_planner_core.expert import ExpertConfig, Teacher, default_clearance_m
 
     teacher = Teacher(args.teacher)
@@ -44,9 +45,12 @@ def _cmd_build(args: argparse.Namespace) -> int:
     config = DatasetConfig(pairs_per_map=args.pairs, expert=expert, pair_sampling=args.sampling,
                            node_filter=args.filter, resample_nodes=args.nodes, seed=args.seed,
                            workers=args.workers)
+    if args.address and args.backend != "ray":
+        raise UserError("--address needs --backend ray")
+    backend = BuildBackend(kind=args.backend, address=args.address or "")
     maps = read_map_dir(args.maps) if args.maps else None
     summary = build_dataset(args.out, config, num_random_maps=args.random or 0, maps=maps,
-                            show_progress_bar=not args.no_progress)
+                            show_progress_bar=not args.no_progress, backend=backend)
     print(summary.message)
     if summary.cancelled:
         return 130
@@ -92,7 +96,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                "  lstm-planner dataset build --out data/paper --maps models/paper/maps "
                "--pairs 3500\n"
                "  lstm-planner dataset build --out data/sc --random 20 --pairs 500 "
-               "--teacher shortest_clearance --filter resample --nodes 32",
+               "--teacher shortest_clearance --filter resample --nodes 32\n"
+               "  lstm-planner dataset build --out data/big --random 5000 --pairs 3500 "
+               "--backend ray --address HEAD:6379",
         formatter_class=argparse.RawDescriptionHelpFormatter)
     build.add_argument("--out", required=True, metavar="DIR", help="dataset directory")
     source = build.add_mutually_exclusive_group(required=True)
@@ -122,6 +128,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                        help="seeds random maps and all sampling (default 0)")
     build.add_argument("--workers", type=_non_negative_int, default=0, metavar="W",
                        help="worker processes (default 0 = one per CPU core)")
+    build.add_argument("--backend", choices=("local", "ray"), default="local",
+                       help="local = a process pool on this machine; ray = one Ray task per "
+                            "map, on a local Ray instance or the cluster of --address (the same "
+                            "dataset, byte for byte; docs/SCALE_OUT.md) (default local)")
+    build.add_argument("--address", metavar="ADDR",
+                       help="with --backend ray: the Ray cluster to use (HOST:6379 of `ray "
+                            "start --head`, ray://HOST:10001 or auto); default: start a local "
+                            "Ray instance with --workers CPUs")
     build.add_argument("--clearance", type=float, default=None, metavar="M",
                        help="clearance margin from obstacles in metres (default 0.06 for "
                             "shortest_clearance, 0 for the RRT teachers)")
