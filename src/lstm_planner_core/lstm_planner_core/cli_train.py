@@ -6,6 +6,7 @@ Examples::
     lstm-planner train lstm --data data/paper --cae runs/cae/model.pt \
         --config models/configs/improved.yaml --out runs/lstm
     lstm-planner train lstm ... --resume runs/lstm/last.pt      # continue an interrupted run
+    lstm-planner train lstm ... --nproc 2 --threads 1           # DDP on 2 processes (torchrun)
 
 A run directory holds ``model.pt`` (best so far), ``last.pt`` (resume state),
 ``learning_curve.csv`` / ``.png`` and ``recipe.yaml`` (the exact configuration used).
@@ -16,6 +17,8 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import hashlib
+import os
+import subprocess
 import sys
 from pathlib import Path
 
@@ -63,6 +66,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     lstm.add_argument("--init", type=Path, metavar="CKPT",
                       help="fine-tune: start from this LSTM model.pt (same architecture; a "
                            "fresh optimiser and schedule; its CAE unless --cae)")
+    lstm.add_argument("--nproc", type=int, default=1, metavar="N",
+                      help="train on N processes of this machine with torch.distributed (DDP, "
+                           "launched through torchrun; the same global batch; use --threads 1 "
+                           "on a CPU); several machines: the torchrun line of "
+                           "docs/SCALE_OUT.md")
+    lstm.add_argument("--max-restarts", type=int, default=3, metavar="R",
+                      help="with --nproc: restart the job up to R times when a process dies; "
+                           "it resumes from the run's last.pt")
     lstm.set_defaults(func=run_lstm)
 
 
@@ -99,11 +110,40 @@ def run_cae(args: argparse.Namespace) -> int:
     return 0
 
 
+def _launch_torchrun(nproc: int, max_restarts: int) -> int:
+    """Run this command line again as a torchrun job of ``nproc`` processes on this machine."""
+    command = [sys.executable, "-m", "torch.distributed.run", "--standalone",
+               f"--nproc-per-node={nproc}", f"--max-restarts={max_restarts}",
+               "-m", "lstm_planner_core.cli", *_without_launch_options(sys.argv[1:])]
+    print("launching: torchrun " + " ".join(command[3:]), flush=True)
+    return subprocess.call(command)
+
+
+def _without_launch_options(argv: list[str]) -> list[str]:
+    """``argv`` less ``--nproc`` and ``--max-restarts`` (torchrun would take them as its own;
+    its processes know they are ranks from their environment)."""
+    out, skip = [], False
+    for arg in argv:
+        if skip:
+            skip = False
+        elif arg in ("--nproc", "--max-restarts"):
+            skip = True
+        elif not arg.startswith(("--nproc=", "--max-restarts=")):
+            out.append(arg)
+    return out
+
+
 def run_lstm(args: argparse.Namespace) -> int:
-    """Train the path LSTM."""
+    """Train the path LSTM (in this process, or as one rank of a torchrun job)."""
     from lstm_planner_core.checkpoint import KIND_CAE, KIND_LSTM, read_checkpoint
     from lstm_planner_core.dataset import load_dataset, manifest_hash
     from lstm_planner_core.training import train_lstm
+    from lstm_planner_core.training_ddp import train_lstm_ddp, under_torchrun
+    if args.nproc < 1 or args.max_restarts < 0:
+        raise UserError("--nproc must be >= 1 and --max-restarts >= 0")
+    distributed = under_torchrun()
+    if args.nproc > 1 and not distributed:
+        return _launch_torchrun(args.nproc, args.max_restarts)
     config = _overrides(_recipe(args).lstm, args)
     if args.cae is None and args.resume is None and args.init is None:
         raise UserError("give --cae (the trained CAE), --init or --resume")
@@ -123,10 +163,15 @@ def run_lstm(args: argparse.Namespace) -> int:
     # One dataset: its manifest's hash (as ever); several: the hash of theirs, in order.
     data_manifest = hashes[0] if len(hashes) == 1 else hashlib.sha256(
         "+".join(hashes).encode()).hexdigest()
-    _write_recipe(args.out, "lstm", config)
-    result = train_lstm(samples, cae if cae is not None else {}, config, args.out,
-                        resume=args.resume, data_manifest=data_manifest,
-                        progress=not args.no_progress, init=args.init)
+    writer = not distributed or os.environ.get("RANK") == "0"
+    if writer:
+        _write_recipe(args.out, "lstm", config)
+    train = train_lstm_ddp if distributed else train_lstm
+    result = train(samples, cae if cae is not None else {}, config, args.out,
+                   resume=args.resume, data_manifest=data_manifest,
+                   progress=not args.no_progress, init=args.init)
+    if not writer:
+        return 0
     best = result.best
     print(f"LSTM: best val free rate {100 * best.get('val_free_rate', 0):.2f}%, node error "
           f"{best.get('val_node_error', float('nan')):.4f} at epoch {best.get('epoch')}; "

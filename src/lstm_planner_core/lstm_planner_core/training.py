@@ -917,11 +917,36 @@ def _better(row: dict[str, float], best: dict[str, float]) -> bool:
     return row["val_node_error"] < best["val_node_error"]
 
 
+class OneProcess:
+    """The training loop's parallel hooks for one process (the default).
+
+    :class:`lstm_planner_core.training_ddp.DDPContext` has the same members for
+    torch.distributed: ``prepare`` wraps the trained modules, ``loss`` computes a global
+    batch's loss (each rank its share), ``is_writer`` says which process writes files and
+    ``barrier`` waits for the others.
+    """
+
+    is_writer = True
+
+    def prepare(self, lstm: PathLSTM, encoder: CAE | None) -> None:
+        """Nothing to wrap in one process."""
+
+    def loss(self, lstm: PathLSTM, encoder: CAE | None, data: LSTMData, idx: torch.Tensor,
+             config: LSTMTrainConfig, tf_prob: float, gen: torch.Generator
+             ) -> tuple[torch.Tensor, dict[str, float]]:
+        """The loss of the batch ``idx`` and its parts (:func:`lstm_loss`)."""
+        return lstm_loss(lstm, data, idx, config, tf_prob, gen, encoder)
+
+    def barrier(self) -> None:
+        """Nothing to wait for in one process."""
+
+
 def train_lstm(samples: Sequence[MapSamplesLike], cae_checkpoint: dict[str, Any],
                config: LSTMTrainConfig, out_dir: str | Path,
                resume: str | Path | None = None, data_manifest: str = "",
                progress: bool = True, command: str | None = None,
-               log_epochs: bool = True, init: str | Path | None = None) -> TrainResult:
+               log_epochs: bool = True, init: str | Path | None = None,
+               parallel: OneProcess | None = None) -> TrainResult:
     """Train the path LSTM in closed loop on the maps' expert paths.
 
     Args:
@@ -939,6 +964,9 @@ def train_lstm(samples: Sequence[MapSamplesLike], cae_checkpoint: dict[str, Any]
             same architecture, or one the recipe changes as
             :func:`~lstm_planner_core.networks.carry_weights` allows) with a fresh optimiser
             and schedule; ignored on resume (the resumed run started from it already).
+        parallel: the parallel hooks (default :class:`OneProcess`); for torch.distributed use
+            :func:`lstm_planner_core.training_ddp.train_lstm_ddp`. Only the writer process
+            validates and writes checkpoints, curves and the log.
 
     Raises:
         CheckpointError: an unusable CAE / resume / init checkpoint, or resuming on other
@@ -948,6 +976,7 @@ def train_lstm(samples: Sequence[MapSamplesLike], cae_checkpoint: dict[str, Any]
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
+    par = parallel or OneProcess()
     set_torch_threads(config.num_threads)
     device = resolve_device(config.device)
     _seed_all(config.seed, device)
@@ -975,6 +1004,7 @@ def train_lstm(samples: Sequence[MapSamplesLike], cae_checkpoint: dict[str, Any]
         groups.append({"params": list(encoder.encoder.parameters()),
                        "lr": config.encoder_learning_rate})
     trained = [p for g in groups for p in g["params"]]
+    par.prepare(lstm, encoder)
     opt, sched = _optimizer_and_schedule(groups, config.learning_rate,
                                          config.epochs, config.lr_schedule, config.min_lr_factor)
     history, best, start_epoch = _restore(state, lstm, opt, sched)
@@ -990,8 +1020,8 @@ def train_lstm(samples: Sequence[MapSamplesLike], cae_checkpoint: dict[str, Any]
         bar = _progress(range(0, n, config.batch_size), progress,
                         desc=f"lstm {epoch + 1}/{config.epochs}")
         for lo in bar:
-            loss, parts = lstm_loss(lstm, data, perm[lo:lo + config.batch_size], config,
-                                    tf_prob, gen, encoder)
+            loss, parts = par.loss(lstm, encoder, data, perm[lo:lo + config.batch_size],
+                                   config, tf_prob, gen)
             opt.zero_grad(set_to_none=True)
             loss.backward()
             if config.grad_clip > 0:
@@ -1005,6 +1035,8 @@ def train_lstm(samples: Sequence[MapSamplesLike], cae_checkpoint: dict[str, Any]
         if encoder is not None:
             data = dataclasses.replace(data, codes=_encode_all(encoder, data.images))
             cae_checkpoint = finetuned_cae_dict(encoder, cae_checkpoint, data_manifest)
+        if not par.is_writer:
+            continue
         model = PathModel(cae=cae, lstm=lstm.eval(), metrics={}, data_manifest=data_manifest,
                           provenance=Provenance())
         row = {"epoch": epoch + 1, "lr": lr, "teacher_forcing": tf_prob}
@@ -1031,6 +1063,7 @@ def train_lstm(samples: Sequence[MapSamplesLike], cae_checkpoint: dict[str, Any]
         if log_epochs:
             print(f"lstm epoch {epoch + 1}: " + " ".join(
                 f"{k} {v:.5g}" for k, v in row.items() if k != "epoch"), flush=True)
+    par.barrier()  # the writer's last checkpoint is on disk for every process
     if not (out / MODEL_FILE).is_file():
         raise CheckpointError(f"no epoch was trained into {out} (epochs={config.epochs})")
     return TrainResult(out_dir=out, model_path=out / MODEL_FILE, last_path=out / LAST_FILE,
@@ -1040,6 +1073,6 @@ def train_lstm(samples: Sequence[MapSamplesLike], cae_checkpoint: dict[str, Any]
 __all__ = ["CAETrainConfig", "LSTMTrainConfig", "TrainingRecipe", "TrainResult", "LSTMData",
            "load_recipe", "train_cae", "train_lstm", "prepare_lstm_data", "lstm_loss",
            "validate_lstm", "mirror_image", "mirror_points", "clearance_field", "cae_images",
-           "finetuned_cae_dict", "resolve_device",
+           "finetuned_cae_dict", "resolve_device", "OneProcess",
            "train_config_from_dict", "train_config_to_dict", "write_learning_curve",
            "MapSamplesLike"]
