@@ -6,6 +6,7 @@ Interface (names are relative, so they remap):
                                distinct valid map is kept, in order, for goals that ask for
                                ``num_random_maps: 0`` (the changing environment)
     parameters  max_received_maps (int, default 1000): oldest maps are dropped beyond it
+                backend (local | ray), ray_address (builder_backend.py): where maps are planned
 
 One build runs at a time (a second goal is rejected while one runs). The build itself runs in a
 plain background thread (``lstm_planner_core.dataset.build_dataset``, which spawns its own
@@ -24,6 +25,7 @@ from collections import deque
 from typing import Any
 
 import rclpy
+from lstm_planner_core.dataset_ray import BuildBackend
 from lstm_planner_core.occupancy_map import OccupancyMap
 from lstm_planner_msgs.action import BuildDataset
 from nav_msgs.msg import OccupancyGrid
@@ -35,6 +37,7 @@ from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 
 from lstm_planner_ros import conversions as conv
+from lstm_planner_ros.builder_backend import declare_build_backend
 from lstm_planner_ros.qos import MAP_QOS
 
 NODE_NAME = "dataset_builder_node"
@@ -46,10 +49,11 @@ class BuildJob:
     """One core build running in a background thread (no rclpy in it)."""
 
     def __init__(self, request: conv.DatasetBuildRequest,
-                 maps: list[OccupancyMap] | None) -> None:
+                 maps: list[OccupancyMap] | None, backend: BuildBackend | None = None) -> None:
         """Prepare the build; :meth:`start` runs it."""
         self.request = request
         self.maps = maps
+        self.backend = backend
         self.cancel = threading.Event()
         self.done = threading.Event()
         self.summary: Any = None
@@ -79,7 +83,7 @@ class BuildJob:
                 self.request.output_dir, self.request.config,
                 num_random_maps=self.request.num_random_maps, maps=self.maps,
                 progress=self._on_progress, should_cancel=self.cancel.is_set,
-                show_progress_bar=False)
+                show_progress_bar=False, backend=self.backend)
         except Exception as exc:  # noqa: BLE001 - reported as the goal's result
             self.error = f"{type(exc).__name__}: {exc}"
             self.traceback = traceback.format_exc()
@@ -104,6 +108,7 @@ class DatasetBuilderNode(Node):
                                 integer_range=[IntegerRange(from_value=1, to_value=1_000_000,
                                                             step=1)])).value
         self._maps: deque[OccupancyMap] = deque(maxlen=int(limit))
+        self._backend = declare_build_backend(self)
         self._maps_lock = threading.Lock()
         self._job: BuildJob | None = None
         self._busy = False
@@ -180,7 +185,7 @@ class DatasetBuilderNode(Node):
             if not maps:
                 return self._abort(goal_handle, "num_random_maps is 0 and no map was received "
                                    f"on '{self.resolve_topic_name('map')}' yet")
-        job = BuildJob(request, maps)
+        job = BuildJob(request, maps, self._backend)
         with self._job_lock:
             self._job = job
         job.start()
