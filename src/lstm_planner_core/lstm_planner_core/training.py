@@ -1063,8 +1063,8 @@ def train_lstm(samples: Sequence[MapSamplesLike], cae_checkpoint: dict[str, Any]
         if log_epochs:
             print(f"lstm epoch {epoch + 1}: " + " ".join(
                 f"{k} {v:.5g}" for k, v in row.items() if k != "epoch"), flush=True)
-    par.barrier()  # the writer's last checkpoint is on disk for every process
-    if not (out / MODEL_FILE).is_file():
+    par.barrier()  # the writer's last checkpoint is written before any process returns
+    if par.is_writer and not (out / MODEL_FILE).is_file():
         raise CheckpointError(f"no epoch was trained into {out} (epochs={config.epochs})")
     return TrainResult(out_dir=out, model_path=out / MODEL_FILE, last_path=out / LAST_FILE,
                        history=history, best=best)
