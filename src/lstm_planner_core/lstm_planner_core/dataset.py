@@ -12,7 +12,8 @@ with narrow passages most of its paths then collide and are dropped). Every stor
 re-checked after rounding to float32 with the exact segment check, and dropped if it collides.
 
 Maps are processed in parallel (a process pool with the spawn start method; ``workers=1`` runs
-in the calling process). Each map's shard is written atomically (temporary file + os.replace),
+in the calling process; ``backend=BuildBackend("ray")``: one Ray task per map, see
+:mod:`lstm_planner_core.dataset_ray`). Each map's shard is written atomically (temporary file + os.replace),
 then recorded in ``manifest.json`` (also written atomically). A build that is interrupted
 (Ctrl-C, ``should_cancel``, or kill -9) resumes when run again with the same arguments and
 output directory: recorded shards are kept (their sha256 is verified), a shard written but not
