@@ -13,8 +13,9 @@ re-checked after rounding to float32 with the exact segment check, and dropped i
 
 Maps are processed in parallel (a process pool with the spawn start method; ``workers=1`` runs
 in the calling process; ``backend=BuildBackend("ray")``: one Ray task per map, see
-:mod:`lstm_planner_core.dataset_ray`). Each map's shard is written atomically (temporary file + os.replace),
-then recorded in ``manifest.json`` (also written atomically). A build that is interrupted
+:mod:`lstm_planner_core.dataset_ray`). Each map's shard is written atomically (temporary
+file + os.replace, reproducible bytes), then recorded in ``manifest.json`` (also written
+atomically). A build that is interrupted
 (Ctrl-C, ``should_cancel``, or kill -9) resumes when run again with the same arguments and
 output directory: recorded shards are kept (their sha256 is verified), a shard written but not
 yet recorded is adopted after verification, and only missing maps are built. Shards are
