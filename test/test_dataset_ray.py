@@ -18,7 +18,7 @@ from lstm_planner_core.dataset import (MANIFEST_NAME, DatasetConfig, build_datas
 from lstm_planner_core.dataset_ray import BuildBackend
 
 ROOT = Path(__file__).resolve().parents[1]
-CONFIG = DatasetConfig(pairs_per_map=50, workers=2, seed=11)
+CONFIG = DatasetConfig(pairs_per_map=150, workers=2, seed=11)
 MAPS = 4
 _STORE_BYTES = 80 * 1024 * 1024
 
@@ -76,17 +76,20 @@ def test_two_ray_workers_build_the_pool_dataset_byte_for_byte(cluster, reference
 
 
 def _task_workers() -> list[int]:
-    """PIDs of Ray worker processes executing a plan_shard task (Ray sets their title)."""
+    """PIDs of this cluster's Ray worker processes executing a plan_shard task (Ray sets their
+    title; the cluster's environment names these sources)."""
+    marker = str(ROOT / "src" / "lstm_planner_core").encode()
     pids = []
     for entry in Path("/proc").iterdir():
         if not entry.name.isdigit():
             continue
         try:
-            cmdline = (entry / "cmdline").read_bytes()
+            if not (entry / "cmdline").read_bytes().startswith(b"ray::plan_shard"):
+                continue
+            if marker in (entry / "environ").read_bytes():
+                pids.append(int(entry.name))
         except OSError:
             continue
-        if cmdline.startswith(b"ray::plan_shard"):
-            pids.append(int(entry.name))
     return pids
 
 
