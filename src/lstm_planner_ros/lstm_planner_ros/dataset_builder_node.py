@@ -12,6 +12,7 @@ Interface (names are relative, so they remap):
                 max_received_maps (int, default 1000): oldest maps are dropped beyond it
                 max_received_cells (int, default 64 M): ... and beyond this many cells in all
                 max_map_cells (int, default 4096 * 4096): larger maps on ``map`` are refused
+                backend (local | ray), ray_address (builder_backend.py): where maps are planned
 
 A goal names a dataset (``dataset_name``, relative, inside data_root), never a path: absolute
 names, ``..`` and symlinks below the root are refused with a reason
@@ -38,6 +39,7 @@ from typing import Any
 
 import rclpy
 from lstm_planner_core.map_limits import MapLimits
+from lstm_planner_core.dataset_ray import BuildBackend
 from lstm_planner_core.occupancy_map import OccupancyMap
 from lstm_planner_msgs.action import BuildDataset
 from nav_msgs.msg import OccupancyGrid
@@ -49,6 +51,7 @@ from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 
 from lstm_planner_ros import conversions as conv
+from lstm_planner_ros.builder_backend import declare_build_backend
 from lstm_planner_ros.dataset_goals import (DEFAULT_MAX_PAIRS_PER_MAP, DEFAULT_MAX_RANDOM_MAPS,
                                             BuilderLimits, DatasetGoalError, available_cores,
                                             dataset_dir, prepare_data_root)
@@ -63,11 +66,12 @@ class BuildJob:
     """One core build running in a background thread (no rclpy in it)."""
 
     def __init__(self, request: conv.DatasetBuildRequest, output_dir: Path,
-                 maps: list[OccupancyMap] | None) -> None:
+                 maps: list[OccupancyMap] | None, backend: BuildBackend | None = None) -> None:
         """Prepare the build into ``output_dir``; :meth:`start` runs it."""
         self.request = request
         self.output_dir = output_dir
         self.maps = maps
+        self.backend = backend
         self.cancel = threading.Event()
         self.done = threading.Event()
         self.summary: Any = None
@@ -97,7 +101,7 @@ class BuildJob:
                 self.output_dir, self.request.config,
                 num_random_maps=self.request.num_random_maps, maps=self.maps,
                 progress=self._on_progress, should_cancel=self.cancel.is_set,
-                show_progress_bar=False)
+                show_progress_bar=False, backend=self.backend)
         except Exception as exc:  # noqa: BLE001 - reported as the goal's result
             self.error = f"{type(exc).__name__}: {exc}"
             self.traceback = traceback.format_exc()
@@ -146,6 +150,7 @@ class DatasetBuilderNode(Node):
                 read_only=True)).value
         self._root = prepare_data_root(str(root))
         self._maps: deque[OccupancyMap] = deque(maxlen=int(limit))
+        self._backend = declare_build_backend(self)
         self._maps_lock = threading.Lock()
         self._job: BuildJob | None = None
         self._busy = False
@@ -242,7 +247,7 @@ class DatasetBuilderNode(Node):
             if not maps:
                 return self._abort(goal_handle, "num_random_maps is 0 and no map was received "
                                    f"on '{self.resolve_topic_name('map')}' yet")
-        job = BuildJob(request, output_dir, maps)
+        job = BuildJob(request, output_dir, maps, self._backend)
         with self._job_lock:
             self._job = job
         job.start()
