@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Sequence
 
 
+from lstm_planner_core.cli_map_families import add_family_options, generate_families
 from lstm_planner_core.environments import (ENVIRONMENT_PRESETS, GOAL_REGION, START_REGION,
                                             Box, Environment, environment_preset,
                                             generate_environment)
@@ -131,6 +132,11 @@ def _positive_int(text: str) -> int:
 
 
 def _cmd_generate(args: argparse.Namespace) -> int:
+    if args.family:
+        return generate_families(args)
+    if args.resolution is not None:
+        raise ValueError("--resolution applies to --family maps only")
+    args.preset = args.preset or "paper"
     out = Path(args.out)
     config = environment_preset(args.preset, size_cells=args.size_cells)
     width = max(2, len(str(args.count - 1)))
@@ -208,9 +214,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                      help="seed of the first map; map i uses S + i (default 0)")
     gen.add_argument("--size-cells", type=_positive_int, default=100, metavar="CELLS",
                      help="cells per side over [-1, 1] m (default 100: 0.02 m cells)")
-    gen.add_argument("--preset", choices=sorted(ENVIRONMENT_PRESETS), default="paper",
+    gen.add_argument("--preset", choices=sorted(ENVIRONMENT_PRESETS), default=None,
                      help="generator: paper = 4-8 rectangles (Fig. 4); varied = 3-12 "
                           "rectangles, L/T shapes, rotated bars and discs (default paper)")
+    add_family_options(gen)
     gen.add_argument("--png", metavar="FILE", help="also draw all maps on one PNG sheet")
     gen.add_argument("--quiet", action="store_true", help="one summary line, not one per map")
     gen.set_defaults(func=_cmd_generate)

@@ -1,0 +1,182 @@
+"""Vectorised drawing primitives shared by the map-family generators (map_families*.py).
+
+Everything works on boolean masks ``[rows, cols]`` (True = blocked unless a function says
+otherwise) and numpy index arrays; nothing loops over cells in Python. Rectangles are half-open
+cell ranges ``rows [r0, r1) x cols [c0, c1)``, clipped to the mask.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy import ndimage
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import minimum_spanning_tree
+
+FOUR_CONNECTED = ndimage.generate_binary_structure(2, 1)
+"""The planner's neighbourhood: a free region is connected through edges, not corners."""
+
+
+class MapFamilyError(ValueError):
+    """Raised for a bad generator request (family, size, resolution, config) or a failed map."""
+
+
+def check_range(name: str, value: tuple[float, float], low: float = 0.0,
+                high: float = float("inf")) -> None:
+    """Raise :class:`MapFamilyError` unless ``low <= value[0] <= value[1] <= high`` (finite)."""
+    try:
+        a, b = float(value[0]), float(value[1])
+    except (TypeError, ValueError, IndexError):
+        raise MapFamilyError(f"{name} must be a (min, max) pair, got {value!r}") from None
+    if len(value) != 2 or not (np.isfinite(a) and np.isfinite(b)) or not low <= a <= b <= high:
+        raise MapFamilyError(f"{name} must be a finite (min, max) pair with "
+                             f"{low} <= min <= max <= {high}, got {value!r}")
+
+
+def check_probability(name: str, value: float) -> None:
+    """Raise :class:`MapFamilyError` unless ``0 <= value <= 1``."""
+    if not 0.0 <= float(value) <= 1.0:
+        raise MapFamilyError(f"{name} must be in [0, 1], got {value!r}")
+
+
+def log_uniform(rng: np.random.Generator, bounds: tuple[float, float]) -> float:
+    """One draw, uniform in log space between ``bounds`` (both > 0), e.g. a feature size."""
+    low, high = float(bounds[0]), float(bounds[1])
+    if low <= 0.0 or low == high:
+        return float(rng.uniform(low, high)) if low != high else low
+    return float(np.exp(rng.uniform(np.log(low), np.log(high))))
+
+
+def metres_to_cells(length_m: float, resolution_m: float, low: int, high: int) -> int:
+    """``length_m`` in whole cells, clamped to ``[low, max(low, high)]``."""
+    return int(np.clip(round(length_m / resolution_m), low, max(low, high)))
+
+
+def rect_mask(shape: tuple[int, int], r0: np.ndarray, c0: np.ndarray, r1: np.ndarray,
+              c1: np.ndarray) -> np.ndarray:
+    """Boolean ``shape`` mask covered by the union of many rectangles (clipped, empty ones ok).
+
+    A 2-D difference array (+1/-1 at the corners, then two cumulative sums) paints any number of
+    rectangles in time linear in the cells plus the rectangles.
+    """
+    rows, cols = shape
+    r0 = np.clip(np.asarray(r0, dtype=np.int64).ravel(), 0, rows)
+    r1 = np.clip(np.asarray(r1, dtype=np.int64).ravel(), 0, rows)
+    c0 = np.clip(np.asarray(c0, dtype=np.int64).ravel(), 0, cols)
+    c1 = np.clip(np.asarray(c1, dtype=np.int64).ravel(), 0, cols)
+    keep = (r1 > r0) & (c1 > c0)
+    r0, r1, c0, c1 = r0[keep], r1[keep], c0[keep], c1[keep]
+    width = cols + 1
+    flat = np.concatenate([r0 * width + c0, r0 * width + c1, r1 * width + c0, r1 * width + c1])
+    signs = np.concatenate([np.ones_like(r0), -np.ones_like(r0), -np.ones_like(r0),
+                            np.ones_like(r0)])
+    diff = np.bincount(flat, weights=signs, minlength=(rows + 1) * width)
+    diff = diff.astype(np.int32).reshape(rows + 1, width)
+    np.cumsum(diff, axis=0, out=diff)
+    np.cumsum(diff, axis=1, out=diff)
+    return diff[:rows, :cols] > 0
+
+
+def partition(length: int, mean: float, rng: np.random.Generator,
+              jitter: float = 0.4) -> np.ndarray:
+    """Cut ``[0, length)`` into pieces of about ``mean`` cells; return the cut positions.
+
+    The result starts at 0 and ends at ``length``; pieces are ``mean * U(1 - j, 1 + j)`` long,
+    and a last piece shorter than half the mean is merged into its neighbour.
+    """
+    mean = max(1.0, float(mean))
+    count = int(length / mean) + 2
+    sizes = mean * rng.uniform(1.0 - jitter, 1.0 + jitter, size=count)
+    cuts = np.concatenate([[0.0], np.cumsum(sizes)])
+    cuts = np.unique(np.round(cuts[cuts < length - 0.5 * mean]).astype(np.int64))
+    return np.concatenate([cuts, [length]])
+
+
+def grid_edges(nx: int, ny: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Edges of an ``nx`` x ``ny`` node grid (node ``j * nx + i``): ``(a, b, horizontal)``.
+
+    ``a`` is the left (or lower) node, ``b = a + 1`` (or ``a + nx``); ``horizontal`` says which.
+    """
+    idx = np.arange(nx * ny, dtype=np.int64).reshape(ny, nx)
+    a = np.concatenate([idx[:, :-1].ravel(), idx[:-1, :].ravel()])
+    b = np.concatenate([idx[:, 1:].ravel(), idx[1:, :].ravel()])
+    horizontal = np.zeros(a.size, dtype=bool)
+    horizontal[:ny * (nx - 1)] = True
+    return a, b, horizontal
+
+
+def random_spanning_tree(n_nodes: int, a: np.ndarray, b: np.ndarray,
+                         rng: np.random.Generator) -> np.ndarray:
+    """Boolean ``[edges]``: a random spanning tree (forest) of the graph, as a random-weight MST.
+
+    Edges ``a[k] - b[k]`` (``a < b``, no duplicates) get distinct random weights; scipy's
+    Kruskal picks the tree. The edge set is recovered through the weights' ranks.
+    """
+    if a.size == 0:
+        return np.zeros(0, dtype=bool)
+    rank = rng.permutation(a.size)              # edge k weighs rank[k] + 1
+    graph = coo_matrix((rank.astype(np.float64) + 1.0, (a, b)), shape=(n_nodes, n_nodes))
+    tree = minimum_spanning_tree(graph.tocsr()).tocoo()
+    edge_of_rank = np.empty(a.size, dtype=np.int64)
+    edge_of_rank[rank] = np.arange(a.size)
+    chosen = np.zeros(a.size, dtype=bool)
+    chosen[edge_of_rank[np.rint(tree.data).astype(np.int64) - 1]] = True
+    return chosen
+
+
+def smooth_noise(rng: np.random.Generator, shape: tuple[int, int],
+                 feature_cells: float) -> np.ndarray:
+    """float32 ``shape`` field of smooth noise (zero mean, unit-ish spread) of a feature size.
+
+    Large features: coarse white noise upsampled by separable Gaussian-weighted interpolation
+    (two small matrix products); small features: full-size white noise Gaussian-filtered.
+    """
+    rows, cols = shape
+    feature = max(1.0, float(feature_cells))
+    if feature < 6.0:
+        field = rng.standard_normal(shape, dtype=np.float32)
+        field = ndimage.gaussian_filter(field, sigma=feature / 2.0, mode="wrap")
+    else:
+        step = feature / 2.0
+        coarse = rng.standard_normal((int(rows / step) + 4, int(cols / step) + 4),
+                                     dtype=np.float32)
+        field = (_interp_matrix(rows, coarse.shape[0], step)
+                 @ coarse @ _interp_matrix(cols, coarse.shape[1], step).T)
+    field -= field.mean()
+    spread = float(field.std())
+    if spread > 0.0:
+        field /= spread
+    return field.astype(np.float32, copy=False)
+
+
+def _interp_matrix(n_fine: int, n_coarse: int, step: float) -> np.ndarray:
+    """``[n_fine, n_coarse]`` Gaussian interpolation weights (rows sum to 1), float32."""
+    fine = (np.arange(n_fine, dtype=np.float32) + 0.5) / step + 1.5
+    coarse = np.arange(n_coarse, dtype=np.float32)
+    weights = np.exp(-0.5 * ((fine[:, None] - coarse[None, :]) / 0.8) ** 2)
+    weights /= weights.sum(axis=1, keepdims=True)
+    return weights.astype(np.float32)
+
+
+def threshold_fraction(field: np.ndarray, fraction: float) -> np.ndarray:
+    """Boolean mask of the ``fraction`` of cells with the highest field values."""
+    if fraction <= 0.0:
+        return np.zeros(field.shape, dtype=bool)
+    sample = field.ravel()[:: max(1, field.size // 200_000)]
+    return field > np.quantile(sample, 1.0 - fraction)
+
+
+def largest_component(free: np.ndarray) -> np.ndarray:
+    """Boolean mask of the largest 4-connected component of ``free`` (empty if none)."""
+    labels, count = ndimage.label(free, structure=FOUR_CONNECTED)
+    if count == 0:
+        return np.zeros(free.shape, dtype=bool)
+    sizes = np.bincount(labels.ravel())
+    sizes[0] = 0
+    return labels == int(np.argmax(sizes))
+
+
+def near(mask: np.ndarray, reach_cells: int) -> np.ndarray:
+    """Cells within ``reach_cells`` (Chebyshev) of a True cell of ``mask``."""
+    if reach_cells <= 0:
+        return mask.copy()
+    return ndimage.maximum_filter(mask.view(np.uint8), size=2 * reach_cells + 1) > 0
