@@ -13,9 +13,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from lstm_planner_core.map_family_tools import (check_probability, check_range, grid_edges,
-                                                log_uniform, metres_to_cells, near, partition,
-                                                random_spanning_tree, rect_mask)
+from lstm_planner_core.map_family_tools import (check_probability, check_range, expand_runs,
+                                                grid_edges, log_uniform, metres_to_cells, near,
+                                                partition, random_spanning_tree, rect_mask)
 
 Range = tuple[float, float]
 
@@ -318,17 +318,17 @@ def draw_maze(rng: np.random.Generator, shape: tuple[int, int], resolution_m: fl
     else:
         carved = ~_division_walls(rng, nx, ny, config.chamber_probability)
     carved |= rng.random(a.size) < rng.uniform(*config.loop_probability)
-    node_r = wall + np.arange(ny) * pitch
-    node_c = wall + np.arange(nx) * pitch
-    jj, ii = (g.ravel() for g in np.meshgrid(np.arange(ny), np.arange(nx), indexing="ij"))
-    free = rect_mask(shape, node_r[jj], node_c[ii], node_r[jj] + width, node_c[ii] + width)
-    ai, aj = a[carved] % nx, a[carved] // nx
-    h = horizontal[carved]
-    free |= rect_mask(shape, node_r[aj] + np.where(h, 0, width),
-                      node_c[ai] + np.where(h, width, 0),
-                      node_r[aj] + np.where(h, width, pitch),
-                      node_c[ai] + np.where(h, pitch, width))
-    return ~free
+    # The maze at node level (odd indices: corridor nodes, even: walls), expanded to cells.
+    coarse = np.zeros((2 * ny + 1, 2 * nx + 1), dtype=bool)
+    coarse[1::2, 1::2] = True
+    n_h = ny * (nx - 1)
+    coarse[1::2, 2:-1:2] = carved[:n_h].reshape(ny, nx - 1)
+    coarse[2:-1:2, 1::2] = carved[n_h:].reshape(ny - 1, nx)
+    row_runs = np.where(np.arange(2 * ny + 1) % 2 == 1, width, wall)
+    col_runs = np.where(np.arange(2 * nx + 1) % 2 == 1, width, wall)
+    row_runs[-1] += rows - row_runs.sum()
+    col_runs[-1] += cols - col_runs.sum()
+    return ~expand_runs(coarse, row_runs, col_runs)
 
 
 def _division_walls(rng: np.random.Generator, nx: int, ny: int,

@@ -107,43 +107,116 @@ def draw_city(rng: np.random.Generator, shape: tuple[int, int], resolution_m: fl
                           small / 3.0))
     street = metres_to_cells(log_uniform(rng, config.street_width_m), resolution_m, 1,
                              block / 2)
-    y = np.arange(rows, dtype=np.float32)[:, None]
-    x = np.arange(cols, dtype=np.float32)[None, :]
     amplitude = rng.uniform(*config.warp) * block
+    warp = None
     if amplitude >= 0.5:
-        y = y + amplitude * smooth_noise(rng, shape, block * 3.0)
-        x = x + amplitude * smooth_noise(rng, shape, block * 3.0)
+        warp = (amplitude * smooth_noise(rng, shape, block * 3.0),
+                amplitude * smooth_noise(rng, shape, block * 3.0))
     count = int(rng.integers(config.districts[0], config.districts[1] + 1))
     centres = rng.uniform(0.0, 1.0, size=(count, 2)) * np.array([rows, cols])
+    owner, border = _districts(shape, centres, street)
     p_park = rng.uniform(*config.park_probability)
     p_alley = rng.uniform(*config.alley_probability)
-    free = np.zeros(shape, dtype=bool)
-    if count == 1:
-        owner = np.zeros(shape, dtype=np.int8)
-    else:
-        dist = np.stack([(y - cy) ** 2 + (x - cx) ** 2 for cy, cx in centres])
-        order = np.sort(dist, axis=0)
-        owner = np.argmin(dist, axis=0).astype(np.int8)
-        # District borders are avenues: the cells about as near to two centres.
-        free |= (np.sqrt(order[1]) - np.sqrt(order[0])) < street
-    for k in range(count):
-        angle = rng.uniform(0.0, np.pi) if rng.random() < config.rotated_probability else 0.0
+    grids = [_StreetGrid.draw(rng, block, street, config.rotated_probability, p_park, p_alley)
+             for _ in range(count)]
+    free = np.empty(shape, dtype=bool)
+    ys = np.arange(rows, dtype=np.float32)[:, None]
+    xs = np.arange(cols, dtype=np.float32)[None, :]
+    # Row chunks keep the temporaries in cache; the work per cell is a few float operations.
+    for r0 in range(0, rows, _CHUNK_ROWS):
+        r1 = min(rows, r0 + _CHUNK_ROWS)
+        y, x = ys[r0:r1], xs
+        if warp is not None:
+            y, x = y + warp[0][r0:r1], x + warp[1][r0:r1]
+        chunk = border[r0:r1].copy()
+        for k, grid in enumerate(grids):
+            open_k = grid.open_cells(x, y)
+            if count > 1:
+                open_k &= owner[r0:r1] == k
+            chunk |= open_k
+        free[r0:r1] = chunk
+    return ~free
+
+
+_CHUNK_ROWS = 128
+
+
+@dataclass(frozen=True)
+class _StreetGrid:
+    """One district's street grid, in units of its block pitch (u along x turned by the angle).
+
+    A cell is open where its fractional ``u`` or ``v`` is below the street's share of the
+    pitch, in a park block, or on the alley through an alley block (blocks picked by a hash of
+    the block's indices).
+    """
+
+    au: float
+    bu: float
+    cu: float
+    av: float
+    bv: float
+    cv: float
+    street_u: float
+    street_v: float
+    alley_mid: float
+    alley_half: float
+    salt: int
+    park_below: int
+    alley_above: int
+
+    @staticmethod
+    def draw(rng: np.random.Generator, block: float, street: int, rotated_probability: float,
+             p_park: float, p_alley: float) -> "_StreetGrid":
+        angle = rng.uniform(0.0, np.pi) if rng.random() < rotated_probability else 0.0
         pitch_u = block * rng.uniform(0.7, 1.3) + street
         pitch_v = block * rng.uniform(0.7, 1.3) + street
-        u = np.cos(angle) * x + np.sin(angle) * y + rng.uniform(0.0, pitch_u)
-        v = np.cos(angle) * y - np.sin(angle) * x + rng.uniform(0.0, pitch_v)
-        fu, fv = np.mod(u, pitch_u), np.mod(v, pitch_v)
-        open_k = (fu < street) | (fv < street)
-        bu = np.floor(u / pitch_u).astype(np.int64)
-        bv = np.floor(v / pitch_v).astype(np.int64)
-        salt = int(rng.integers(1, 2**31))
-        draw = ((bu * 73856093) ^ (bv * 19349663) ^ salt) % 10007 / 10007.0
-        open_k |= draw < p_park
+        cos, sin = np.cos(angle), np.sin(angle)
         alley = max(1.0, street / 2.0)
-        middle = street + (pitch_u - street) / 2.0
-        open_k |= (draw > 1.0 - p_alley) & (np.abs(fu - middle) < alley / 2.0)
-        free |= open_k & (owner == k)
-    return ~free
+        return _StreetGrid(cos / pitch_u, sin / pitch_u, rng.uniform(), -sin / pitch_v,
+                           cos / pitch_v, rng.uniform(), street / pitch_u, street / pitch_v,
+                           (street + (pitch_u - street) / 2.0) / pitch_u, alley / 2.0 / pitch_u,
+                           int(rng.integers(1, 2**30)), int(p_park * 1024),
+                           int((1.0 - p_alley) * 1024))
+
+    def open_cells(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """Boolean mask of the open cells at cell coordinates ``x`` (cols), ``y`` (rows)."""
+        u = (self.au * x + self.bu * y + self.cu).astype(np.float32, copy=False)
+        v = (self.av * x + self.bv * y + self.cv).astype(np.float32, copy=False)
+        iu, iv = np.floor(u), np.floor(v)
+        u -= iu
+        v -= iv
+        out = (u < self.street_u) | (v < self.street_v)
+        key = (iu.astype(np.int32) * 73856093) ^ (iv.astype(np.int32) * 19349663)
+        key ^= self.salt
+        key &= 1023
+        out |= key < self.park_below
+        u -= self.alley_mid
+        out |= (key >= self.alley_above) & (np.abs(u) < self.alley_half)
+        return out
+
+
+def _districts(shape: tuple[int, int], centres: np.ndarray,
+               street: int) -> tuple[np.ndarray, np.ndarray]:
+    """``(owner, border)``: each cell's nearest centre (int8), and the avenues between them.
+
+    Computed on a 4x coarser grid (district borders are wide avenues, so blocky edges do not
+    show) and expanded.
+    """
+    rows, cols = shape
+    if len(centres) == 1:
+        return np.zeros(shape, dtype=np.int8), np.zeros(shape, dtype=bool)
+    step = 4
+    y = (np.arange(0, rows, step, dtype=np.float32) + step / 2.0)[:, None]
+    x = (np.arange(0, cols, step, dtype=np.float32) + step / 2.0)[None, :]
+    dist = np.stack([np.hypot(y - cy, x - cx) for cy, cx in centres])
+    owner = np.argmin(dist, axis=0).astype(np.int8)
+    nearest = np.partition(dist, 1, axis=0)
+    border = (nearest[1] - nearest[0]) < max(float(street), 1.5 * step)
+
+    def expand(a: np.ndarray) -> np.ndarray:
+        return np.repeat(np.repeat(a, step, axis=0), step, axis=1)[:rows, :cols]
+
+    return expand(owner), expand(border)
 
 
 @dataclass(frozen=True)

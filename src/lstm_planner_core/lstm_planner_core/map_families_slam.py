@@ -104,7 +104,6 @@ def draw_slam(rng: np.random.Generator, shape: tuple[int, int], resolution_m: fl
         inside = field[region]
         explored = region & (field >= np.quantile(inside[:: max(1, inside.size // 200_000)],
                                                   1.0 - fraction))
-        explored = largest_component(explored)
     low, high = (int(c) for c in config.wall_seen_cells)
     seen = near(explored, int(rng.integers(low, high + 1)))
     walls = blocked & seen

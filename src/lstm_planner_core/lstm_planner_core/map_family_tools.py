@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 from scipy import ndimage
-from scipy.sparse import coo_matrix
+from scipy.sparse import coo_matrix, csr_matrix
 from scipy.sparse.csgraph import minimum_spanning_tree
 
 FOUR_CONNECTED = ndimage.generate_binary_structure(2, 1)
@@ -55,8 +55,8 @@ def rect_mask(shape: tuple[int, int], r0: np.ndarray, c0: np.ndarray, r1: np.nda
               c1: np.ndarray) -> np.ndarray:
     """Boolean ``shape`` mask covered by the union of many rectangles (clipped, empty ones ok).
 
-    A 2-D difference array (+1/-1 at the corners, then two cumulative sums) paints any number of
-    rectangles in time linear in the cells plus the rectangles.
+    A few rectangles are painted by slicing; many by a 2-D difference array (+1/-1 at the
+    corners, then two cumulative sums), in time linear in the cells plus the rectangles.
     """
     rows, cols = shape
     r0 = np.clip(np.asarray(r0, dtype=np.int64).ravel(), 0, rows)
@@ -65,15 +65,28 @@ def rect_mask(shape: tuple[int, int], r0: np.ndarray, c0: np.ndarray, r1: np.nda
     c1 = np.clip(np.asarray(c1, dtype=np.int64).ravel(), 0, cols)
     keep = (r1 > r0) & (c1 > c0)
     r0, r1, c0, c1 = r0[keep], r1[keep], c0[keep], c1[keep]
+    if r0.size <= _SLICED_RECTS:
+        mask = np.zeros(shape, dtype=bool)
+        for a, b, c, d in zip(r0.tolist(), c0.tolist(), r1.tolist(), c1.tolist()):
+            mask[a:c, b:d] = True
+        return mask
     width = cols + 1
-    flat = np.concatenate([r0 * width + c0, r0 * width + c1, r1 * width + c0, r1 * width + c1])
-    signs = np.concatenate([np.ones_like(r0), -np.ones_like(r0), -np.ones_like(r0),
-                            np.ones_like(r0)])
-    diff = np.bincount(flat, weights=signs, minlength=(rows + 1) * width)
-    diff = diff.astype(np.int32).reshape(rows + 1, width)
+    diff = np.zeros((rows + 1) * width, dtype=np.int16)  # values bounded by the overlap
+    np.add.at(diff, np.concatenate([r0 * width + c0, r1 * width + c1]), 1)
+    np.add.at(diff, np.concatenate([r0 * width + c1, r1 * width + c0]), -1)
+    diff = diff.reshape(rows + 1, width)
     np.cumsum(diff, axis=0, out=diff)
     np.cumsum(diff, axis=1, out=diff)
     return diff[:rows, :cols] > 0
+
+
+_SLICED_RECTS = 3000
+"""Up to this many rectangles, slicing (a Python step per rectangle) beats two full sums."""
+
+
+def expand_runs(coarse: np.ndarray, row_runs: np.ndarray, col_runs: np.ndarray) -> np.ndarray:
+    """Repeat coarse row ``i`` ``row_runs[i]`` times and column ``j`` ``col_runs[j]`` times."""
+    return np.repeat(np.repeat(coarse, row_runs, axis=0), col_runs, axis=1)
 
 
 def partition(length: int, mean: float, rng: np.random.Generator,
@@ -127,34 +140,43 @@ def smooth_noise(rng: np.random.Generator, shape: tuple[int, int],
                  feature_cells: float) -> np.ndarray:
     """float32 ``shape`` field of smooth noise (zero mean, unit-ish spread) of a feature size.
 
-    Large features: coarse white noise upsampled by separable Gaussian-weighted interpolation
-    (two small matrix products); small features: full-size white noise Gaussian-filtered.
+    Coarse white noise (two samples per feature) upsampled by separable Gaussian-weighted
+    interpolation: two products with banded sparse matrices. Features under four cells:
+    full-size white noise, Gaussian-filtered.
     """
     rows, cols = shape
     feature = max(1.0, float(feature_cells))
-    if feature < 6.0:
+    if feature < 4.0:
         field = rng.standard_normal(shape, dtype=np.float32)
         field = ndimage.gaussian_filter(field, sigma=feature / 2.0, mode="wrap")
     else:
         step = feature / 2.0
         coarse = rng.standard_normal((int(rows / step) + 4, int(cols / step) + 4),
                                      dtype=np.float32)
-        field = (_interp_matrix(rows, coarse.shape[0], step)
-                 @ coarse @ _interp_matrix(cols, coarse.shape[1], step).T)
-    field -= field.mean()
-    spread = float(field.std())
+        along_rows = _interp_matrix(rows, coarse.shape[0], step) @ coarse   # [rows, cc]
+        field = np.ascontiguousarray(
+            (_interp_matrix(cols, coarse.shape[1], step) @ along_rows.T).T)
+    field = field.astype(np.float32, copy=False)
+    sample = field.ravel()[:: max(1, field.size // 100_000)]  # statistics of a subsample
+    field -= np.float32(sample.mean())
+    spread = float(sample.std())
     if spread > 0.0:
-        field /= spread
-    return field.astype(np.float32, copy=False)
+        field *= np.float32(1.0 / spread)
+    return field
 
 
-def _interp_matrix(n_fine: int, n_coarse: int, step: float) -> np.ndarray:
-    """``[n_fine, n_coarse]`` Gaussian interpolation weights (rows sum to 1), float32."""
-    fine = (np.arange(n_fine, dtype=np.float32) + 0.5) / step + 1.5
-    coarse = np.arange(n_coarse, dtype=np.float32)
-    weights = np.exp(-0.5 * ((fine[:, None] - coarse[None, :]) / 0.8) ** 2)
+def _interp_matrix(n_fine: int, n_coarse: int, step: float) -> csr_matrix:
+    """Sparse ``[n_fine, n_coarse]`` Gaussian interpolation weights (rows sum to 1), float32."""
+    fine = (np.arange(n_fine, dtype=np.float64) + 0.5) / step + 1.5
+    base = np.floor(fine).astype(np.int64)
+    cols = base[:, None] + np.arange(-3, 4)[None, :]
+    weights = np.exp(-0.5 * ((fine[:, None] - cols) / 0.8) ** 2)
+    weights[(cols < 0) | (cols >= n_coarse)] = 0.0
     weights /= weights.sum(axis=1, keepdims=True)
-    return weights.astype(np.float32)
+    cols = np.clip(cols, 0, n_coarse - 1)
+    rows = np.repeat(np.arange(n_fine), cols.shape[1])
+    return csr_matrix((weights.ravel().astype(np.float32), (rows, cols.ravel())),
+                      shape=(n_fine, n_coarse))
 
 
 def threshold_fraction(field: np.ndarray, fraction: float) -> np.ndarray:
