@@ -195,6 +195,9 @@ class WarehouseConfig:
     margins with pallets, an outer wall; racks run along x or y.
 
     Attributes:
+        scale: range of one factor (log-uniform) applied to every length below and to the
+            pallets: 1 is a real warehouse; small factors give benchmark-like grids whose racks
+            are a few cells deep.
         rack_depth_m: depth of one rack row (a back-to-back double rack), m.
         aisle_width_m: width of the aisles between rack rows, m.
         rack_length_m: length of one run of racks between cross aisles, m.
@@ -204,19 +207,21 @@ class WarehouseConfig:
         pallet_fraction: range of the share of open margins covered by pallets.
     """
 
-    rack_depth_m: Range = (0.05, 2.5)
-    aisle_width_m: Range = (0.05, 3.5)
-    rack_length_m: Range = (0.5, 30.0)
-    cross_aisle_m: Range = (0.1, 4.0)
+    scale: Range = (0.04, 1.0)
+    rack_depth_m: Range = (0.9, 2.4)
+    aisle_width_m: Range = (1.2, 3.5)
+    rack_length_m: Range = (5.0, 30.0)
+    cross_aisle_m: Range = (1.5, 4.0)
     open_margin: Range = (0.0, 0.25)
     missing_rack_probability: float = 0.05
     pallet_fraction: Range = (0.0, 0.15)
 
     def __post_init__(self) -> None:
-        check_range("rack_depth_m", self.rack_depth_m)
-        check_range("aisle_width_m", self.aisle_width_m)
+        check_range("scale", self.scale, low=1e-3)
+        check_range("rack_depth_m", self.rack_depth_m, low=1e-3)
+        check_range("aisle_width_m", self.aisle_width_m, low=1e-3)
         check_range("rack_length_m", self.rack_length_m, low=1e-3)
-        check_range("cross_aisle_m", self.cross_aisle_m)
+        check_range("cross_aisle_m", self.cross_aisle_m, low=1e-3)
         check_range("open_margin", self.open_margin, high=0.4)
         check_probability("missing_rack_probability", self.missing_rack_probability)
         check_range("pallet_fraction", self.pallet_fraction, high=0.5)
@@ -236,13 +241,11 @@ def _warehouse_rows(rng: np.random.Generator, shape: tuple[int, int], resolution
     rows, cols = shape
     small = min(rows, cols)
     wall = max(1, small // 100)
-    depth = metres_to_cells(log_uniform(rng, _positive(config.rack_depth_m)), resolution_m, 1,
-                            small / 8)
-    aisle = metres_to_cells(log_uniform(rng, _positive(config.aisle_width_m)), resolution_m, 1,
-                            small / 6)
-    run = metres_to_cells(log_uniform(rng, config.rack_length_m), resolution_m, 2, cols / 2)
-    cross = metres_to_cells(log_uniform(rng, _positive(config.cross_aisle_m)), resolution_m, 1,
-                            small / 6)
+    cell_m = resolution_m / log_uniform(rng, config.scale)   # metres per cell, scaled
+    depth = metres_to_cells(log_uniform(rng, config.rack_depth_m), cell_m, 1, small / 8)
+    aisle = metres_to_cells(log_uniform(rng, config.aisle_width_m), cell_m, 1, small / 6)
+    run = metres_to_cells(log_uniform(rng, config.rack_length_m), cell_m, 2, cols / 2)
+    cross = metres_to_cells(log_uniform(rng, config.cross_aisle_m), cell_m, 1, small / 6)
     margin = rng.uniform(*config.open_margin, size=4) * np.array([rows, rows, cols, cols])
     margin = np.maximum(margin.astype(np.int64), [aisle, aisle, cross, cross]) + wall
     top, bottom, left, right = rows - margin[0], margin[1], margin[2], cols - margin[3]
@@ -256,7 +259,7 @@ def _warehouse_rows(rng: np.random.Generator, shape: tuple[int, int], resolution
     racks_zone[bottom:top, left:right] = True
     fraction = rng.uniform(*config.pallet_fraction)
     if fraction > 0.0:
-        pallet = max(1.0, 1.2 / resolution_m)
+        pallet = max(1.0, 1.2 / cell_m)
         blocked |= _boxes(rng, shape, fraction, pallet * 0.5, pallet * 1.5) & ~near(racks_zone,
                                                                                     aisle)
     blocked[:wall, :] = blocked[-wall:, :] = True

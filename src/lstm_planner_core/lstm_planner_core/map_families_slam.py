@@ -48,10 +48,7 @@ class SlamConfig:
                                      door_width_m=(0.7, 1.2), furniture_fraction=(0.0, 0.05))
     corridors: CorridorsConfig = CorridorsConfig(spacing_m=(4.0, 15.0),
                                                  corridor_width_m=(1.0, 2.5))
-    warehouse: WarehouseConfig = WarehouseConfig(rack_depth_m=(0.8, 2.5),
-                                                 aisle_width_m=(1.5, 3.5),
-                                                 rack_length_m=(4.0, 30.0),
-                                                 cross_aisle_m=(1.5, 4.0))
+    warehouse: WarehouseConfig = WarehouseConfig(scale=(1.0, 1.0))
     cave: CaveConfig = CaveConfig(feature_m=(2.0, 12.0))
     margin: Range = (0.0, 0.15)
     rotated_probability: float = 0.4
