@@ -35,7 +35,9 @@ class SlamConfig:
         margin: range of the unknown margin around the building, as a share of each side.
         rotated_probability: chance that the building is turned by up to ``max_rotation_deg``.
         max_rotation_deg: the largest turn (degrees).
-        explored_fraction: range of the share of the building's free region that was explored.
+        complete_probability: chance that the whole building was explored.
+        explored_fraction: range of the share of the building's free region that was explored
+            otherwise (the explored part's edge is ragged, as where a scanner's range ended).
         wall_seen_cells: inclusive range of the seen walls' thickness (cells).
         wall_noise: range of the chance that a free cell next to a wall reads occupied.
         wall_dropout: range of the chance that a wall cell reads unknown.
@@ -53,7 +55,8 @@ class SlamConfig:
     margin: Range = (0.0, 0.15)
     rotated_probability: float = 0.4
     max_rotation_deg: float = 20.0
-    explored_fraction: Range = (0.5, 1.0)
+    complete_probability: float = 0.4
+    explored_fraction: Range = (0.4, 0.95)
     wall_seen_cells: tuple[int, int] = (1, 3)
     wall_noise: Range = (0.0, 0.3)
     wall_dropout: Range = (0.0, 0.05)
@@ -68,6 +71,7 @@ class SlamConfig:
         check_probability("rotated_probability", self.rotated_probability)
         if not 0.0 <= self.max_rotation_deg <= 45.0:
             raise ValueError(f"max_rotation_deg must be in [0, 45], got {self.max_rotation_deg}")
+        check_probability("complete_probability", self.complete_probability)
         check_range("explored_fraction", self.explored_fraction, low=0.05, high=1.0)
         check_range("wall_seen_cells", self.wall_seen_cells, low=1, high=10)
         check_range("wall_noise", self.wall_noise, high=1.0)
@@ -96,8 +100,9 @@ def draw_slam(rng: np.random.Generator, shape: tuple[int, int], resolution_m: fl
     region = largest_component(~blocked)
     explored = region
     fraction = rng.uniform(*config.explored_fraction)
-    if fraction < 0.999 and region.any():
+    if rng.random() >= config.complete_probability and region.any():
         field = smooth_noise(rng, shape, min(rows, cols) / 3.0)
+        field += 0.25 * smooth_noise(rng, shape, max(4.0, min(rows, cols) / 40.0))
         inside = field[region]
         explored = region & (field >= np.quantile(inside[:: max(1, inside.size // 200_000)],
                                                   1.0 - fraction))
