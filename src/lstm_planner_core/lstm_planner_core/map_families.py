@@ -35,7 +35,7 @@ from lstm_planner_core.map_families_open import (CaveConfig, CityConfig, Clutter
                                                  draw_cave, draw_city, draw_clutter)
 from lstm_planner_core.map_families_slam import SlamConfig, draw_slam
 from lstm_planner_core.map_family_tools import MapFamilyError, largest_component
-from lstm_planner_core.occupancy_map import UNKNOWN, OccupancyMap
+from lstm_planner_core.occupancy_map import OccupancyMap
 
 __all__ = ["CaveConfig", "CityConfig", "ClutterConfig", "CorridorsConfig", "FamilyConfig",
            "MapFamilyError", "MazeConfig", "RoomsConfig", "SlamConfig", "WarehouseConfig",
@@ -55,11 +55,15 @@ FamilyConfig = Union[RoomsConfig, CorridorsConfig, WarehouseConfig, MazeConfig, 
 
 @dataclass(frozen=True)
 class _Family:
-    """One family: its config type, its drawing function and a one-line description."""
+    """One family: its config type, its drawing function and a one-line description.
+
+    ``stray_value`` is what free cells outside the largest region become; ``None`` where the
+    drawing function already leaves a single region (its result is used as drawn).
+    """
 
     config_type: type
     draw: Callable[..., np.ndarray]
-    stray_value: int
+    stray_value: int | None
     description: str
 
 
@@ -75,7 +79,7 @@ _FAMILIES: dict[str, _Family] = {
     "city": _Family(CityConfig, draw_city, OCCUPIED, "street grids, city blocks, parks"),
     "cave": _Family(CaveConfig, draw_cave, OCCUPIED,
                     "caves and game-like open regions (thresholded smooth noise)"),
-    "slam": _Family(SlamConfig, draw_slam, UNKNOWN,
+    "slam": _Family(SlamConfig, draw_slam, None,
                     "buildings as a SLAM map shows them: thin noisy walls, unknown outside"),
 }
 
@@ -168,12 +172,13 @@ def _size(size_cells: int | tuple[int, int]) -> tuple[int, int]:
     return out[0], out[1]
 
 
-def _finish(drawn: np.ndarray, stray_value: int) -> np.ndarray:
+def _finish(drawn: np.ndarray, stray_value: int | None) -> np.ndarray:
     """int8 grid of a drawing (a blocked mask or a -1/0/100 grid) with one free region."""
     if drawn.dtype == bool:
         grid = np.where(drawn, np.int8(OCCUPIED), np.int8(FREE))
     else:
-        grid = drawn.astype(np.int8, copy=True)
-    free = grid == FREE
-    grid[free & ~largest_component(free)] = stray_value
+        grid = drawn.astype(np.int8, copy=False)
+    if stray_value is not None:
+        free = grid == FREE
+        grid[free & ~largest_component(free)] = stray_value
     return grid
