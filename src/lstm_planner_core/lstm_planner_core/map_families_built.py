@@ -15,7 +15,8 @@ import numpy as np
 
 from lstm_planner_core.map_family_tools import (check_probability, check_range, expand_runs,
                                                 grid_edges, log_uniform, metres_to_cells, near,
-                                                partition, random_spanning_tree, rect_mask)
+                                                partition, positive_range, random_boxes,
+                                                random_spanning_tree, rect_mask)
 
 Range = tuple[float, float]
 
@@ -87,22 +88,9 @@ def draw_rooms(rng: np.random.Generator, shape: tuple[int, int], resolution_m: f
     blocked = walls & ~openings
     fraction = rng.uniform(*config.furniture_fraction)
     if fraction > 0.0:
-        blocked |= _boxes(rng, shape, fraction, side * 0.1, side * 0.35) & ~near(openings, 2)
+        furniture = random_boxes(rng, shape, fraction, side * 0.1, side * 0.35)
+        blocked |= furniture & ~near(openings, 2)
     return blocked
-
-
-def _boxes(rng: np.random.Generator, shape: tuple[int, int], fraction: float,
-           min_side: float, max_side: float) -> np.ndarray:
-    """Random axis-aligned boxes (sides in cells) covering about ``fraction`` of the map."""
-    rows, cols = shape
-    min_side, max_side = max(1.0, min_side), max(1.0, max_side)
-    mean_area = ((min_side + max_side) / 2.0) ** 2
-    count = int(rng.poisson(fraction * rows * cols / mean_area))
-    height = np.round(rng.uniform(min_side, max_side, count)).astype(np.int64)
-    width = np.round(rng.uniform(min_side, max_side, count)).astype(np.int64)
-    r0 = rng.integers(0, rows, count)
-    c0 = rng.integers(0, cols, count)
-    return rect_mask(shape, r0, c0, r0 + height, c0 + width)
 
 
 @dataclass(frozen=True)
@@ -138,8 +126,8 @@ def draw_corridors(rng: np.random.Generator, shape: tuple[int, int], resolution_
     rows, cols = shape
     spacing = float(np.clip(log_uniform(rng, config.spacing_m) / resolution_m, 8.0,
                             min(rows, cols) / 2.0))
-    width = metres_to_cells(log_uniform(rng, _positive(config.corridor_width_m)), resolution_m,
-                            1, spacing / 3)
+    width = metres_to_cells(log_uniform(rng, positive_range(config.corridor_width_m)),
+                            resolution_m, 1, spacing / 3)
     wall = metres_to_cells(rng.uniform(*config.wall_thickness_m), resolution_m, 1, spacing / 8)
     xs = partition(cols - width, spacing, rng)
     ys = partition(rows - width, spacing, rng)
@@ -182,11 +170,6 @@ def draw_corridors(rng: np.random.Generator, shape: tuple[int, int], resolution_
     free |= rect_mask(shape, r0[sel], c0[sel], r1[sel], c1[sel])
     free |= rect_mask(shape, d_r0[sel], d_c0[sel], d_r1[sel], d_c1[sel])
     return ~free
-
-
-def _positive(bounds: Range) -> Range:
-    """A range with a lower end above zero (for log-uniform draws)."""
-    return (max(float(bounds[0]), 1e-3), max(float(bounds[1]), 1e-3))
 
 
 @dataclass(frozen=True)
@@ -260,8 +243,8 @@ def _warehouse_rows(rng: np.random.Generator, shape: tuple[int, int], resolution
     fraction = rng.uniform(*config.pallet_fraction)
     if fraction > 0.0:
         pallet = max(1.0, 1.2 / cell_m)
-        blocked |= _boxes(rng, shape, fraction, pallet * 0.5, pallet * 1.5) & ~near(racks_zone,
-                                                                                    aisle)
+        pallets = random_boxes(rng, shape, fraction, pallet * 0.5, pallet * 1.5)
+        blocked |= pallets & ~near(racks_zone, aisle)
     blocked[:wall, :] = blocked[-wall:, :] = True
     blocked[:, :wall] = blocked[:, -wall:] = True
     return blocked

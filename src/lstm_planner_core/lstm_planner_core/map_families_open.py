@@ -12,10 +12,9 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import ndimage
 
-from lstm_planner_core.map_families_built import _boxes, _positive
 from lstm_planner_core.map_family_tools import (check_probability, check_range, log_uniform,
-                                                metres_to_cells, smooth_noise,
-                                                threshold_fraction)
+                                                metres_to_cells, positive_range, random_boxes,
+                                                smooth_noise, threshold_fraction)
 
 Range = tuple[float, float]
 
@@ -52,9 +51,9 @@ def draw_clutter(rng: np.random.Generator, shape: tuple[int, int], resolution_m:
     cells, boxes, blobs = total * rng.dirichlet([1.0, 1.0, 1.0])
     blocked = rng.random(shape, dtype=np.float32) < cells
     if boxes > 0.005:
-        lo, hi = (min(s / resolution_m, small / 8) for s in _positive(config.box_side_m))
+        lo, hi = (min(s / resolution_m, small / 8) for s in positive_range(config.box_side_m))
         side = log_uniform(rng, (max(1.0, lo), max(1.0, hi)))
-        blocked |= _boxes(rng, shape, boxes, side * 0.5, side * 1.5)
+        blocked |= random_boxes(rng, shape, boxes, side * 0.5, side * 1.5)
     if blobs > 0.005:
         feature = float(np.clip(log_uniform(rng, config.blob_size_m) / resolution_m, 2.0,
                                 small / 6))

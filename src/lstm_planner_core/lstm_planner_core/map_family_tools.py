@@ -104,6 +104,25 @@ def partition(length: int, mean: float, rng: np.random.Generator,
     return np.concatenate([cuts, [length]])
 
 
+def random_boxes(rng: np.random.Generator, shape: tuple[int, int], fraction: float,
+                 min_side: float, max_side: float) -> np.ndarray:
+    """Random axis-aligned boxes (sides in cells) covering about ``fraction`` of the map."""
+    rows, cols = shape
+    min_side, max_side = max(1.0, min_side), max(1.0, max_side)
+    mean_area = ((min_side + max_side) / 2.0) ** 2
+    count = int(rng.poisson(fraction * rows * cols / mean_area))
+    height = np.round(rng.uniform(min_side, max_side, count)).astype(np.int64)
+    width = np.round(rng.uniform(min_side, max_side, count)).astype(np.int64)
+    r0 = rng.integers(0, rows, count)
+    c0 = rng.integers(0, cols, count)
+    return rect_mask(shape, r0, c0, r0 + height, c0 + width)
+
+
+def positive_range(bounds: tuple[float, float]) -> tuple[float, float]:
+    """A range with a lower end above zero (for log-uniform draws)."""
+    return (max(float(bounds[0]), 1e-3), max(float(bounds[1]), 1e-3))
+
+
 def grid_edges(nx: int, ny: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Edges of an ``nx`` x ``ny`` node grid (node ``j * nx + i``): ``(a, b, horizontal)``.
 
