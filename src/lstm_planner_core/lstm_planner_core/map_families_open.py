@@ -12,6 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import ndimage
 
+from lstm_planner_core.map_families_built import RoomsConfig, draw_rooms
 from lstm_planner_core.map_family_tools import (check_probability, check_range, log_uniform,
                                                 metres_to_cells, positive_range, random_boxes,
                                                 smooth_noise, threshold_fraction)
@@ -221,7 +222,8 @@ def _districts(shape: tuple[int, int], centres: np.ndarray,
 @dataclass(frozen=True)
 class CaveConfig:
     """Caves and game-like open regions: multi-octave smooth noise, thresholded, with
-    cellular-automaton smoothing; some maps are winding ridge passages.
+    cellular-automaton smoothing; some maps are winding ridge passages, some hold a built part
+    (rooms and doors, as in a game level's keep) next to the open ground.
 
     Attributes:
         feature_m: range of the largest feature size (m).
@@ -231,6 +233,8 @@ class CaveConfig:
         roughness: range of the amplitude ratio between octaves.
         ridge_probability: chance of a ridge map (free where the noise is near zero).
         smoothing_steps: inclusive range of majority-vote (3x3) smoothing steps.
+        structure_probability: chance that a built part replaces some of the open ground.
+        structure_share: range of the share of the map the built part covers.
     """
 
     feature_m: Range = (0.5, 25.0)
@@ -239,6 +243,8 @@ class CaveConfig:
     roughness: Range = (0.25, 0.6)
     ridge_probability: float = 0.25
     smoothing_steps: tuple[int, int] = (0, 2)
+    structure_probability: float = 0.25
+    structure_share: Range = (0.2, 0.5)
 
     def __post_init__(self) -> None:
         check_range("feature_m", self.feature_m, low=1e-3)
@@ -248,6 +254,8 @@ class CaveConfig:
         check_range("roughness", self.roughness, high=1.0)
         check_probability("ridge_probability", self.ridge_probability)
         check_range("smoothing_steps", self.smoothing_steps, high=8)
+        check_probability("structure_probability", self.structure_probability)
+        check_range("structure_share", self.structure_share, high=1.0)
 
 
 def draw_cave(rng: np.random.Generator, shape: tuple[int, int], resolution_m: float,
@@ -272,6 +280,14 @@ def draw_cave(rng: np.random.Generator, shape: tuple[int, int], resolution_m: fl
     low, high = (int(s) for s in config.smoothing_steps)
     for _ in range(int(rng.integers(low, high + 1))):
         free = ndimage.uniform_filter(free.astype(np.float32), size=3, mode="constant") > 0.5
+    if rng.random() < config.structure_probability:
+        side_m = feature * resolution_m
+        building = draw_rooms(rng, shape, resolution_m,
+                              RoomsConfig(room_side_m=(0.2 * side_m, 0.6 * side_m),
+                                          furniture_fraction=(0.0, 0.0)))
+        zone = threshold_fraction(smooth_noise(rng, shape, 2.0 * feature),
+                                  rng.uniform(*config.structure_share))
+        free = np.where(zone, ~building, free)
     blocked = ~free
     blocked[[0, -1], :] = True
     blocked[:, [0, -1]] = True
