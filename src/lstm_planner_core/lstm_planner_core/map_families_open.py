@@ -199,13 +199,13 @@ def _districts(shape: tuple[int, int], centres: np.ndarray,
                street: int) -> tuple[np.ndarray, np.ndarray]:
     """``(owner, border)``: each cell's nearest centre (int8), and the avenues between them.
 
-    Computed on a 4x coarser grid (district borders are wide avenues, so blocky edges do not
-    show) and expanded.
+    Large maps are computed on a 2x coarser grid (borders are avenues at least a few cells
+    wide, so the steps do not show) and expanded.
     """
     rows, cols = shape
     if len(centres) == 1:
         return np.zeros(shape, dtype=np.int8), np.zeros(shape, dtype=bool)
-    step = 4
+    step = 1 if rows * cols <= 1_000_000 else 2
     y = (np.arange(0, rows, step, dtype=np.float32) + step / 2.0)[:, None]
     x = (np.arange(0, cols, step, dtype=np.float32) + step / 2.0)[None, :]
     dist = np.stack([np.hypot(y - cy, x - cx) for cy, cx in centres])
