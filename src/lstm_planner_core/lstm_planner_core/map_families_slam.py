@@ -97,15 +97,16 @@ def draw_slam(rng: np.random.Generator, shape: tuple[int, int], resolution_m: fl
         angle = rng.uniform(-config.max_rotation_deg, config.max_rotation_deg)
         blocked = ndimage.rotate(blocked.view(np.uint8), angle, reshape=False, order=0,
                                  mode="constant", cval=1).astype(bool)
-    region = largest_component(~blocked)
-    explored = region
+    # The explored cells; the parts cut off from the largest region go at the end, with the
+    # walls seen only from them.
+    explored = ~blocked
     fraction = rng.uniform(*config.explored_fraction)
-    if rng.random() >= config.complete_probability and region.any():
+    if rng.random() >= config.complete_probability and explored.any():
         field = smooth_noise(rng, shape, min(rows, cols) / 3.0)
         field += 0.25 * smooth_noise(rng, shape, max(4.0, min(rows, cols) / 40.0))
-        inside = field[region]
-        explored = region & (field >= np.quantile(inside[:: max(1, inside.size // 200_000)],
-                                                  1.0 - fraction))
+        inside = field[explored]
+        explored &= field >= np.quantile(inside[:: max(1, inside.size // 200_000)],
+                                         1.0 - fraction)
     low, high = (int(c) for c in config.wall_seen_cells)
     seen = near(explored, int(rng.integers(low, high + 1)))
     walls = blocked & seen
@@ -123,8 +124,8 @@ def draw_slam(rng: np.random.Generator, shape: tuple[int, int], resolution_m: fl
         spots = smooth_noise(rng, shape, max(2.0, 0.3 / resolution_m))
         grid[explored & (spots > np.quantile(spots[:: max(1, spots.size // 200_000)],
                                             1.0 - patches))] = -1
-    # Noise may cut off bits of the explored region: they were not seen after all, nor were
-    # the walls seen only from them.
+    # Free bits cut off from the largest region (by the walls or the noise) were not seen
+    # after all, nor were the walls seen only from them.
     free = grid == 0
     region = largest_component(free)
     grid[free & ~region] = -1

@@ -217,7 +217,19 @@ def largest_component(free: np.ndarray) -> np.ndarray:
 
 
 def near(mask: np.ndarray, reach_cells: int) -> np.ndarray:
-    """Cells within ``reach_cells`` (Chebyshev) of a True cell of ``mask``."""
-    if reach_cells <= 0:
-        return mask.copy()
-    return ndimage.maximum_filter(mask.view(np.uint8), size=2 * reach_cells + 1) > 0
+    """Cells within ``reach_cells`` (Chebyshev) of a True cell of boolean ``mask``.
+
+    A separable dilation by shifted ORs (one byte per cell, ``4 * reach`` passes): several
+    times faster than a maximum filter for the short reaches used here.
+    """
+    if reach_cells > 16:
+        return ndimage.maximum_filter(mask.view(np.uint8), size=2 * reach_cells + 1) > 0
+    along_rows = mask.copy()
+    for d in range(1, reach_cells + 1):
+        along_rows[d:] |= mask[:-d]
+        along_rows[:-d] |= mask[d:]
+    out = along_rows.copy()
+    for d in range(1, reach_cells + 1):
+        out[:, d:] |= along_rows[:, :-d]
+        out[:, :-d] |= along_rows[:, d:]
+    return out
