@@ -11,7 +11,8 @@ from lstm_planner_core.environments import environment_preset, generate_environm
 from lstm_planner_core.map_families import (MIN_FREE_FRACTION, MapFamilyError, MazeConfig,
                                             RoomsConfig, SlamConfig, default_config,
                                             family_names, generate)
-from lstm_planner_core.map_family_tools import grid_edges, random_spanning_tree, rect_mask
+from lstm_planner_core.map_family_tools import (connect_regions, grid_edges, near,
+                                                random_spanning_tree, rect_mask)
 from lstm_planner_core.map_io import load_map
 from lstm_planner_core.occupancy_map import OccupancyMap
 
@@ -124,6 +125,24 @@ def test_rect_mask_matches_slicing():
     for a, b, c, d in zip(r0, c0, r1, c1):
         want[max(a, 0):max(c, 0), max(b, 0):max(d, 0)] = True
     assert np.array_equal(rect_mask((40, 50), r0, c0, r1, c1), want)
+
+
+def test_connect_regions_tunnels_big_regions_only():
+    free = np.zeros((60, 80), bool)
+    free[5:20, 5:20] = True      # largest
+    free[40:55, 50:62] = True    # big: gets a tunnel
+    free[2:4, 70:72] = True      # 4 cells: left alone
+    joined = connect_regions(free, np.random.default_rng(0), min_cells=20, half_width=1)
+    labels, count = ndimage.label(joined, structure=FOUR)
+    assert count == 2 and labels[10, 10] == labels[45, 55] != labels[3, 70]
+    assert np.all(joined[free])
+
+
+def test_near_is_a_chebyshev_dilation():
+    mask = np.random.default_rng(2).random((30, 40)) < 0.05
+    for reach in (1, 3):
+        want = ndimage.maximum_filter(mask.view(np.uint8), size=2 * reach + 1) > 0
+        assert np.array_equal(near(mask, reach), want)
 
 
 @pytest.mark.parametrize("call", [

@@ -16,7 +16,7 @@ import numpy as np
 from lstm_planner_core.map_family_tools import (check_probability, check_range, expand_runs,
                                                 grid_edges, log_uniform, metres_to_cells, near,
                                                 partition, positive_range, random_boxes,
-                                                random_spanning_tree, rect_mask)
+                                                random_spanning_tree, ranges, rect_mask)
 
 Range = tuple[float, float]
 
@@ -339,7 +339,7 @@ def _division_walls(rng: np.random.Generator, nx: int, ny: int,
         across = np.where(vertical, h, w)
         gap = (rng.random(w.size) * across).astype(np.int64)
         # Walls: for a vertical wall, horizontal edges (i0 + cut, j) for j in [j0, j1) != gap.
-        offsets = _ranges(across)
+        offsets = ranges(across)
         owner = np.repeat(np.arange(w.size), across)
         keep = offsets != gap[owner]
         owner, offsets = owner[keep], offsets[keep]
@@ -354,10 +354,3 @@ def _division_walls(rng: np.random.Generator, nx: int, ny: int,
                            i1, j1], axis=1)
         regions = np.concatenate([first, second])
     return closed
-
-
-def _ranges(lengths: np.ndarray) -> np.ndarray:
-    """``concatenate([arange(n) for n in lengths])``, vectorised."""
-    total = int(lengths.sum())
-    starts = np.repeat(np.cumsum(lengths) - lengths, lengths)
-    return np.arange(total, dtype=np.int64) - starts

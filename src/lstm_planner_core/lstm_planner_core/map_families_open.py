@@ -13,9 +13,9 @@ import numpy as np
 from scipy import ndimage
 
 from lstm_planner_core.map_families_built import RoomsConfig, draw_rooms
-from lstm_planner_core.map_family_tools import (check_probability, check_range, log_uniform,
-                                                metres_to_cells, positive_range, random_boxes,
-                                                smooth_noise, threshold_fraction)
+from lstm_planner_core.map_family_tools import (check_probability, check_range, connect_regions,
+                                                log_uniform, metres_to_cells, positive_range,
+                                                random_boxes, smooth_noise, threshold_fraction)
 
 Range = tuple[float, float]
 
@@ -117,8 +117,8 @@ def draw_city(rng: np.random.Generator, shape: tuple[int, int], resolution_m: fl
     owner, border = _districts(shape, centres, street)
     p_park = rng.uniform(*config.park_probability)
     p_alley = rng.uniform(*config.alley_probability)
-    grids = [_StreetGrid.draw(rng, block, street, config.rotated_probability, p_park, p_alley)
-             for _ in range(count)]
+    grids = [_StreetGrid.draw(rng, block, street, config.rotated_probability, p_park, p_alley,
+                              warped=warp is not None) for _ in range(count)]
     free = np.empty(shape, dtype=bool)
     ys = np.arange(rows, dtype=np.float32)[:, None]
     xs = np.arange(cols, dtype=np.float32)[None, :]
@@ -166,8 +166,11 @@ class _StreetGrid:
 
     @staticmethod
     def draw(rng: np.random.Generator, block: float, street: int, rotated_probability: float,
-             p_park: float, p_alley: float) -> "_StreetGrid":
+             p_park: float, p_alley: float, warped: bool) -> "_StreetGrid":
         angle = rng.uniform(0.0, np.pi) if rng.random() < rotated_probability else 0.0
+        if angle or warped:
+            # A slanted street one cell wide is a diagonal staircase: 8- but not 4-connected.
+            street = max(street, 2)
         pitch_u = block * rng.uniform(0.7, 1.3) + street
         pitch_v = block * rng.uniform(0.7, 1.3) + street
         cos, sin = np.cos(angle), np.sin(angle)
@@ -235,16 +238,19 @@ class CaveConfig:
         smoothing_steps: inclusive range of majority-vote (3x3) smoothing steps.
         structure_probability: chance that a built part replaces some of the open ground.
         structure_share: range of the share of the map the built part covers.
+        tunnels: whether separate open regions of at least ``MIN_TUNNEL_REGION`` of the map are
+            joined to the largest by straight tunnels (else they are filled).
     """
 
     feature_m: Range = (0.5, 25.0)
-    free_fraction: Range = (0.45, 0.7)
+    free_fraction: Range = (0.52, 0.72)
     octaves: int = 3
     roughness: Range = (0.25, 0.6)
     ridge_probability: float = 0.25
     smoothing_steps: tuple[int, int] = (0, 2)
     structure_probability: float = 0.25
     structure_share: Range = (0.2, 0.5)
+    tunnels: bool = True
 
     def __post_init__(self) -> None:
         check_range("feature_m", self.feature_m, low=1e-3)
@@ -288,7 +294,15 @@ def draw_cave(rng: np.random.Generator, shape: tuple[int, int], resolution_m: fl
         zone = threshold_fraction(smooth_noise(rng, shape, 2.0 * feature),
                                   rng.uniform(*config.structure_share))
         free = np.where(zone, ~building, free)
-    blocked = ~free
-    blocked[[0, -1], :] = True
-    blocked[:, [0, -1]] = True
-    return blocked
+    free[[0, -1], :] = False
+    free[:, [0, -1]] = False
+    if config.tunnels:
+        free = connect_regions(free, rng, int(MIN_TUNNEL_REGION * free.size),
+                               half_width=max(1, round(feature / 16)))
+        free[[0, -1], :] = False
+        free[:, [0, -1]] = False
+    return ~free
+
+
+MIN_TUNNEL_REGION = 0.002
+"""Cave regions smaller than this share of the map are filled rather than tunnelled to."""

@@ -233,3 +233,52 @@ def near(mask: np.ndarray, reach_cells: int) -> np.ndarray:
         out[:, d:] |= along_rows[:, :-d]
         out[:, :-d] |= along_rows[:, d:]
     return out
+
+
+def connect_regions(free: np.ndarray, rng: np.random.Generator, min_cells: int,
+                    half_width: int, max_tunnels: int = 64) -> np.ndarray:
+    """``free`` with a straight tunnel from each region of >= ``min_cells`` cells to the largest.
+
+    Each tunnel runs from a random cell of the region to the nearest of 4096 sampled cells of
+    the largest region, as a square brush of side ``2 * half_width + 1`` (>= 3, so a slanted
+    tunnel stays 4-connected); a tunnel may cross and join other regions on its way.
+    """
+    labels, count = ndimage.label(free, structure=FOUR_CONNECTED)
+    if count <= 1:
+        return free
+    sizes = np.bincount(labels.ravel())
+    sizes[0] = 0
+    main = int(np.argmax(sizes))
+    others = np.flatnonzero(sizes >= max(1, min_cells))
+    others = others[others != main]
+    if others.size == 0:
+        return free
+    others = others[np.argsort(-sizes[others], kind="stable")][:max_tunnels]
+    boxes = ndimage.find_objects(labels)
+    starts = np.empty((others.size, 2), dtype=np.int64)
+    for n, k in enumerate(others.tolist()):
+        rows_box, cols_box = boxes[k - 1]
+        rr, cc = np.nonzero(labels[rows_box, cols_box] == k)
+        pick = int(rng.integers(rr.size))
+        starts[n] = (rr[pick] + rows_box.start, cc[pick] + cols_box.start)
+    cols = free.shape[1]
+    main_cells = np.flatnonzero(labels.ravel() == main)
+    sample = main_cells[rng.integers(0, main_cells.size, 4096)]
+    sample_r, sample_c = np.divmod(sample, cols)
+    d2 = ((starts[:, :1] - sample_r[None, :]) ** 2 + (starts[:, 1:] - sample_c[None, :]) ** 2)
+    nearest = np.argmin(d2, axis=1)
+    ends = np.stack([sample_r[nearest], sample_c[nearest]], axis=1)
+    steps = np.abs(ends - starts).max(axis=1) + 1
+    t = ranges(steps) / np.repeat(np.maximum(steps - 1, 1), steps)
+    owner = np.repeat(np.arange(others.size), steps)
+    r = np.rint(starts[owner, 0] + t * (ends[owner, 0] - starts[owner, 0])).astype(np.int64)
+    c = np.rint(starts[owner, 1] + t * (ends[owner, 1] - starts[owner, 1])).astype(np.int64)
+    h = max(1, int(half_width))
+    return free | rect_mask(free.shape, r - h, c - h, r + h + 1, c + h + 1)
+
+
+def ranges(lengths: np.ndarray) -> np.ndarray:
+    """``concatenate([arange(n) for n in lengths])``, vectorised."""
+    total = int(lengths.sum())
+    starts = np.repeat(np.cumsum(lengths) - lengths, lengths)
+    return np.arange(total, dtype=np.int64) - starts
