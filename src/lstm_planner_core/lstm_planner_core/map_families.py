@@ -78,7 +78,7 @@ _FAMILIES: dict[str, _Family] = {
                        "random cells, boxes and blobs"),
     "city": _Family(CityConfig, draw_city, OCCUPIED, "street grids, city blocks, parks"),
     "cave": _Family(CaveConfig, draw_cave, OCCUPIED,
-                    "caves and game-like open regions (thresholded smooth noise)"),
+                    "caves and game-like open regions of thresholded smooth noise"),
     "slam": _Family(SlamConfig, draw_slam, None,
                     "buildings as a SLAM map shows them: thin noisy walls, unknown outside"),
 }
