@@ -13,10 +13,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from lstm_planner_core.map_family_tools import (check_probability, check_range, expand_runs,
-                                                grid_edges, log_uniform, metres_to_cells, near,
-                                                partition, positive_range, random_boxes,
-                                                random_spanning_tree, ranges, rect_mask)
+from lstm_planner_core.map_family_tools import (MapFamilyError, check_probability, check_range,
+                                                expand_runs, grid_edges, log_uniform,
+                                                metres_to_cells, near, partition, positive_range,
+                                                random_boxes, random_spanning_tree, ranges,
+                                                rect_mask)
 
 Range = tuple[float, float]
 
@@ -279,10 +280,10 @@ class MazeConfig:
         check_range("wall_thickness_m", self.wall_thickness_m)
         check_range("loop_probability", self.loop_probability, high=1.0)
         if not self.styles or any(s not in ("kruskal", "division") for s in self.styles):
-            raise ValueError(f"styles must be a non-empty subset of ('kruskal', 'division'), "
+            raise MapFamilyError(f"styles must be a non-empty subset of ('kruskal', 'division'), "
                              f"got {self.styles!r}")
         if self.kruskal_max_nodes < 1:
-            raise ValueError(f"kruskal_max_nodes must be >= 1, got {self.kruskal_max_nodes}")
+            raise MapFamilyError(f"kruskal_max_nodes must be >= 1, got {self.kruskal_max_nodes}")
         check_probability("chamber_probability", self.chamber_probability)
 
 

@@ -13,9 +13,10 @@ import numpy as np
 from scipy import ndimage
 
 from lstm_planner_core.map_families_built import RoomsConfig, draw_rooms
-from lstm_planner_core.map_family_tools import (check_probability, check_range, connect_regions,
-                                                log_uniform, metres_to_cells, positive_range,
-                                                random_boxes, smooth_noise, threshold_fraction)
+from lstm_planner_core.map_family_tools import (MapFamilyError, check_probability, check_range,
+                                                connect_regions, log_uniform, metres_to_cells,
+                                                positive_range, random_boxes, smooth_noise,
+                                                threshold_fraction)
 
 Range = tuple[float, float]
 
@@ -256,7 +257,7 @@ class CaveConfig:
         check_range("feature_m", self.feature_m, low=1e-3)
         check_range("free_fraction", self.free_fraction, low=0.05, high=0.95)
         if not 1 <= self.octaves <= 6:
-            raise ValueError(f"octaves must be in 1..6, got {self.octaves}")
+            raise MapFamilyError(f"octaves must be in 1..6, got {self.octaves}")
         check_range("roughness", self.roughness, high=1.0)
         check_probability("ridge_probability", self.ridge_probability)
         check_range("smoothing_steps", self.smoothing_steps, high=8)

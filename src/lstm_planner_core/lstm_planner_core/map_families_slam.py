@@ -18,7 +18,7 @@ from lstm_planner_core.map_families_built import (CorridorsConfig, RoomsConfig,
                                                   WarehouseConfig, draw_corridors, draw_rooms,
                                                   draw_warehouse)
 from lstm_planner_core.map_families_open import CaveConfig, draw_cave
-from lstm_planner_core.map_family_tools import (check_probability, check_range,
+from lstm_planner_core.map_family_tools import (MapFamilyError, check_probability, check_range,
                                                 largest_component, near, smooth_noise)
 
 Range = tuple[float, float]
@@ -65,12 +65,13 @@ class SlamConfig:
 
     def __post_init__(self) -> None:
         if not self.bases or any(b not in SLAM_BASES for b in self.bases):
-            raise ValueError(f"bases must be a non-empty subset of {SLAM_BASES}, "
+            raise MapFamilyError(f"bases must be a non-empty subset of {SLAM_BASES}, "
                              f"got {self.bases!r}")
         check_range("margin", self.margin, high=0.3)
         check_probability("rotated_probability", self.rotated_probability)
         if not 0.0 <= self.max_rotation_deg <= 45.0:
-            raise ValueError(f"max_rotation_deg must be in [0, 45], got {self.max_rotation_deg}")
+            raise MapFamilyError(f"max_rotation_deg must be in [0, 45], "
+                                 f"got {self.max_rotation_deg}")
         check_probability("complete_probability", self.complete_probability)
         check_range("explored_fraction", self.explored_fraction, low=0.05, high=1.0)
         check_range("wall_seen_cells", self.wall_seen_cells, low=1, high=10)
