@@ -157,9 +157,9 @@ def test_near_is_a_chebyshev_dilation():
     lambda: MazeConfig(styles=("dfs",)),
 ])
 def test_bad_requests_raise(call):
-    with pytest.raises(ValueError):
+    with pytest.raises(MapFamilyError):
         call()
-    assert issubclass(MapFamilyError, ValueError)
+    assert issubclass(MapFamilyError, ValueError)  # the CLI prints it as a one-line error
 
 
 def test_cli_writes_loadable_maps_and_a_sheet(tmp_path, capsys):

@@ -23,7 +23,7 @@ they are clamped so that even a 32-cell map holds several features.
 from __future__ import annotations
 
 import zlib
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from typing import Any, Callable, Union
 
 import numpy as np
@@ -143,8 +143,7 @@ def generate(family: str, seed: int, size_cells: int | tuple[int, int], resoluti
 
 
 def config_summary(config: Any) -> dict[str, Any]:
-    """A JSON-ready dict of a config (nested configs as dicts, tuples as lists)."""
-    from dataclasses import asdict
+    """A JSON-ready dict of a config (nested configs as dicts)."""
     return asdict(config)
 
 
