@@ -39,7 +39,7 @@ from lstm_planner_core.occupancy_map import OccupancyMap
 
 __all__ = ["CaveConfig", "CityConfig", "ClutterConfig", "CorridorsConfig", "FamilyConfig",
            "MapFamilyError", "MazeConfig", "RoomsConfig", "SlamConfig", "WarehouseConfig",
-           "default_config", "family_names", "generate", "describe_family"]
+           "config_summary", "default_config", "describe_family", "family_names", "generate"]
 
 FREE = 0
 OCCUPIED = 100
