@@ -212,13 +212,24 @@ def _districts(shape: tuple[int, int], centres: np.ndarray,
     step = 1 if rows * cols <= 1_000_000 else 2
     y = (np.arange(0, rows, step, dtype=np.float32) + step / 2.0)[:, None]
     x = (np.arange(0, cols, step, dtype=np.float32) + step / 2.0)[None, :]
-    dist = np.stack([np.hypot(y - cy, x - cx) for cy, cx in centres])
-    owner = np.argmin(dist, axis=0).astype(np.int8)
-    nearest = np.partition(dist, 1, axis=0)
-    border = (nearest[1] - nearest[0]) < max(float(street), 1.5 * step)
+    first = np.hypot(y - np.float32(centres[0][0]), x - np.float32(centres[0][1]))
+    second = np.full_like(first, np.inf)
+    owner = np.zeros(first.shape, dtype=np.int8)
+    for k, (cy, cx) in enumerate(centres[1:], start=1):
+        dist = np.hypot(y - np.float32(cy), x - np.float32(cx))
+        closer = dist < first
+        np.copyto(second, np.where(closer, first, np.minimum(second, dist)))
+        np.copyto(first, dist, where=closer)
+        owner[closer] = k
+    border = (second - first) < max(float(street), 1.5 * step)
 
     def expand(a: np.ndarray) -> np.ndarray:
-        return np.repeat(np.repeat(a, step, axis=0), step, axis=1)[:rows, :cols]
+        if step == 1:
+            return a
+        h, w = a.shape
+        big = np.broadcast_to(a[:, None, :, None], (h, step, w, step)).reshape(h * step,
+                                                                             w * step)
+        return big[:rows, :cols]
 
     return expand(owner), expand(border)
 
