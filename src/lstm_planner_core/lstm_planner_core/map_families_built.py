@@ -29,7 +29,7 @@ class RoomsConfig:
     Attributes:
         room_side_m: the map's mean room side is drawn log-uniformly from this range (m).
         wall_thickness_m: wall thickness range (m; at least one cell).
-        door_width_m: door width range (m; at least one cell, at most the wall segment).
+        door_width_m: door width range (m; at least one cell, at most a third of its wall).
         extra_door_probability: range of the chance that a wall off the tree gets a door too.
         open_wall_probability: range of the chance that a wall off the tree is left out (halls).
         furniture_fraction: range of the share of the map covered by furniture boxes.
