@@ -286,14 +286,14 @@ def draw_cave(rng: np.random.Generator, shape: tuple[int, int], resolution_m: fl
     field = smooth_noise(rng, shape, feature)
     for octave in range(1, config.octaves):
         size = feature / 2.0 ** octave
-        if size < 6.0:  # finer octaves would need a full-size filter: too slow, barely seen
+        if size < 6.0:  # finer octaves barely show and cost the most (a full-size filter)
             break
         field += roughness ** octave * smooth_noise(rng, shape, size)
     fraction = rng.uniform(*config.free_fraction)
     if rng.random() < config.ridge_probability:
         np.abs(field, out=field)
         np.negative(field, out=field)
-        fraction = min(fraction, 0.45)
+        fraction *= 0.7  # passages along the noise's zero lines: narrower than open ground
     free = threshold_fraction(field, fraction)
     low, high = (int(s) for s in config.smoothing_steps)
     for _ in range(int(rng.integers(low, high + 1))):
