@@ -3,7 +3,8 @@
 Maps are written in the map_server format (``<family>_NN.yaml`` + ``.pgm``) with a provenance
 sidecar ``<family>_NN.family.json`` (family, seed, size, resolution and the generator config),
 so that any map can be drawn again with :func:`map_families.generate`. ``--family all`` writes
-``--count`` maps of every family, and ``--png`` draws them on one sheet, a row per family.
+``--count`` maps of every family, and ``--png`` draws them on one sheet, a row per family (at
+most :data:`SHEET_MAPS_PER_FAMILY` maps each).
 """
 
 from __future__ import annotations
@@ -23,6 +24,8 @@ from lstm_planner_core.plotting import draw_occupancy, pyplot, save_figure
 FAMILY_SIDECAR_SUFFIX = ".family.json"
 ALL_FAMILIES = "all"
 DEFAULT_RESOLUTION_M = 0.05
+SHEET_MAPS_PER_FAMILY = 8
+"""The sheet shows at most this many maps of each family (the first ones)."""
 
 
 def add_family_options(parser: argparse.ArgumentParser) -> None:
@@ -56,14 +59,17 @@ def generate_families(args: argparse.Namespace) -> int:
             occupancy = generate(family, seed, args.size_cells, resolution)
             path = save_map(occupancy, out / f"{family}_{i:0{width}d}.yaml")
             _write_sidecar(path, family, seed, args.size_cells, resolution)
-            rows[-1].append(occupancy)
-            titles[-1].append(f"{family}, seed {seed}")
+            if i < SHEET_MAPS_PER_FAMILY:
+                rows[-1].append(occupancy)
+                titles[-1].append(f"{family}, seed {seed}")
             if not args.quiet:
                 print(f"wrote {path} (+ .pgm, {path.stem}{FAMILY_SIDECAR_SUFFIX})")
     if args.quiet:
         print(f"wrote {args.count * len(families)} maps ({', '.join(families)}) into {out}")
     if args.png:
-        print(f"wrote {draw_family_sheet(rows, titles, args.png)}")
+        shown = "" if args.count <= SHEET_MAPS_PER_FAMILY else (
+            f" (the first {SHEET_MAPS_PER_FAMILY} maps of each family)")
+        print(f"wrote {draw_family_sheet(rows, titles, args.png)}{shown}")
     return 0
 
 
