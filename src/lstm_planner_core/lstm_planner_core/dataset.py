@@ -99,7 +99,6 @@ _SAMPLING_TRIES = 50
 # This builder's temporary files: ".<final name><marker><pid>-<thread id>".
 _TMP_MARKER = ".lstm-planner-tmp-"
 _STALE_TMP = re.compile(r"^\.(manifest\.json|shard_\d{5,}\.npz)\.lstm-planner-tmp-\d+-\d+$")
-# The timestamp of every npz member, so that a shard's bytes do not depend on when it was built.
 # prctl(2) option: the signal a process gets when the thread that created it exits.
 _PR_SET_PDEATHSIG = 1
 
