@@ -36,9 +36,12 @@ def driver() -> Iterator[Node]:
 @pytest.fixture(scope="module")
 def builder(driver: Node, tmp_path_factory: pytest.TempPathFactory) -> Iterator[ActionClient]:
     log = tmp_path_factory.mktemp("logs") / "dataset_builder_node.log"
+    root = tmp_path_factory.mktemp("data_root")
     proc = NodeProcess(installed_executable(ROOT / "install", "dataset_builder_node"),
-                       ["--ros-args", "-r", "map:=ray_builder_map", "-p", "backend:=ray"], log)
+                       ["--ros-args", "-r", "map:=ray_builder_map", "-p", "backend:=ray",
+                        "-p", f"data_root:={root}"], log)
     client = ActionClient(driver, BuildDataset, "build_dataset")
+    client.data_root = root  # type: ignore[attr-defined]
     try:
         if not client.wait_for_server(timeout_sec=TIMEOUT):
             pytest.fail(f"build_dataset never came up:\n{proc.output()}")
@@ -49,8 +52,8 @@ def builder(driver: Node, tmp_path_factory: pytest.TempPathFactory) -> Iterator[
         assert status == 0, f"node did not exit cleanly ({status}):\n{proc.output()}"
 
 
-def _goal(out: Path, **fields) -> BuildDataset.Goal:
-    goal = BuildDataset.Goal(output_dir=str(out), num_random_maps=2, pairs_per_map=6,
+def _goal(name: str, **fields) -> BuildDataset.Goal:
+    goal = BuildDataset.Goal(dataset_name=name, num_random_maps=2, pairs_per_map=6,
                              teacher="shortest_clearance", seed=3, workers=2)
     for name, value in fields.items():
         setattr(goal, name, value)
@@ -74,7 +77,7 @@ def _run(driver: Node, client: ActionClient, goal: BuildDataset.Goal, feedback: 
 
 def test_ray_build_gives_the_pool_dataset_and_cancel_stops_it(driver, builder, tmp_path):
     feedback: list = []
-    goal = _goal(tmp_path / "ray")
+    goal = _goal("ray")
     answer = _run(driver, builder, goal, feedback)
     assert answer.status == GoalStatus.STATUS_SUCCEEDED, answer.result.message
     assert feedback and feedback[-1].maps_done == 2
@@ -82,9 +85,10 @@ def test_ray_build_gives_the_pool_dataset_and_cancel_stops_it(driver, builder, t
     assert build_dataset(tmp_path / "pool", request.config, num_random_maps=2,
                          show_progress_bar=False).ok
     for name in ("manifest.json", "shard_00000.npz", "shard_00001.npz"):
-        assert (tmp_path / "ray" / name).read_bytes() == (tmp_path / "pool" / name).read_bytes()
+        assert (builder.data_root / "ray" / name).read_bytes() == \
+            (tmp_path / "pool" / name).read_bytes()
     # A big Ray build cancelled after its first feedback stops with its finished shards.
-    big = _goal(tmp_path / "big", num_random_maps=200, pairs_per_map=200, teacher="rrt_paper")
+    big = _goal("big", num_random_maps=200, pairs_per_map=200, teacher="rrt_paper")
     feedback.clear()
     answer = _run(driver, builder, big, feedback, cancel_after_feedback=True)
     assert answer.status == GoalStatus.STATUS_CANCELED, answer.result.message

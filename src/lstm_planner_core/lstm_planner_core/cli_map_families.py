@@ -15,6 +15,7 @@ import os
 from pathlib import Path
 from typing import Sequence
 
+from lstm_planner_core.cli import UserError
 from lstm_planner_core.map_families import (config_summary, default_config, describe_family,
                                             family_names, generate)
 from lstm_planner_core.map_io import save_map
@@ -43,7 +44,7 @@ def add_family_options(parser: argparse.ArgumentParser) -> None:
 def generate_families(args: argparse.Namespace) -> int:
     """Write the maps of ``args.family`` (one family or all) and optionally a PNG sheet."""
     if getattr(args, "preset", None) is not None:
-        raise ValueError("--preset and --family exclude each other (--preset is the paper's "
+        raise UserError("--preset and --family exclude each other (--preset is the paper's "
                          "generator)")
     resolution = DEFAULT_RESOLUTION_M if args.resolution is None else float(args.resolution)
     families = family_names() if args.family == ALL_FAMILIES else (args.family,)

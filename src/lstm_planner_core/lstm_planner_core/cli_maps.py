@@ -136,7 +136,7 @@ def _cmd_generate(args: argparse.Namespace) -> int:
     if args.family:
         return generate_families(args)
     if args.resolution is not None:
-        raise ValueError("--resolution applies to --family maps only")
+        raise UserError("--resolution applies to --family maps only")
     args.preset = args.preset or "paper"
     out = Path(args.out)
     with user_input("bad map settings"):
@@ -178,7 +178,7 @@ def _cmd_import(args: argparse.Namespace) -> int:
     from lstm_planner_core.movingai import (queries_path, read_map, read_scenario,
                                             write_queries)
     if not (args.resolution > 0.0 and args.resolution < float("inf")):
-        raise ValueError(f"--resolution must be finite and > 0, got {args.resolution}")
+        raise UserError(f"--resolution must be finite and > 0, got {args.resolution}")
     out = Path(args.out)
     for name in args.maps:
         path = Path(name)
