@@ -52,6 +52,7 @@ from rclpy.node import Node
 
 from lstm_planner_ros import conversions as conv
 from lstm_planner_ros.builder_backend import declare_build_backend
+from lstm_planner_ros.spinning import spin_until_shutdown
 from lstm_planner_ros.dataset_goals import (DEFAULT_MAX_PAIRS_PER_MAP, DEFAULT_MAX_RANDOM_MAPS,
                                             BuilderLimits, DatasetGoalError, available_cores,
                                             dataset_dir, prepare_data_root)
@@ -320,7 +321,7 @@ def main(args: list[str] | None = None) -> int:
     try:
         node = DatasetBuilderNode()
         executor.add_node(node)
-        executor.spin()
+        spin_until_shutdown(executor)
     except DatasetGoalError as exc:  # the data root cannot be used
         rclpy.logging.get_logger(NODE_NAME).fatal(f"not starting: {exc}")
         status = 1

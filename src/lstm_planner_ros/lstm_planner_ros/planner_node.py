@@ -53,6 +53,7 @@ from lstm_planner_ros.parameters import (PLANNER_PARAMETERS, PlannerNodeSettings
                                          planner_settings_from_values)
 from lstm_planner_ros.plan_service import SPARE_THREADS, Admission, PlanWorker
 from lstm_planner_ros.qos import GOAL_QOS, MAP_QOS, PLAN_QOS, POSE_QOS, SERVICE_QOS
+from lstm_planner_ros.spinning import spin_until_shutdown
 
 NODE_NAME = "planner_node"
 # Edge (cells) of the empty map planned on once at start-up.
@@ -380,11 +381,12 @@ def main(args: list[str] | None = None) -> int:
     rclpy.init(args=args)
     node: PlannerNode | None = None
     status = 0
+    executor: MultiThreadedExecutor | None = None
     try:
         node = PlannerNode()
         executor = MultiThreadedExecutor(num_threads=node.executor_threads)
         executor.add_node(node)
-        executor.spin()
+        spin_until_shutdown(executor)
     except StartupError as exc:
         rclpy.logging.get_logger(NODE_NAME).fatal(f"not starting: {exc}")
         status = 1
@@ -393,6 +395,8 @@ def main(args: list[str] | None = None) -> int:
     finally:
         if node is not None:
             node.destroy_node()
+        if executor is not None:
+            executor.shutdown(timeout_sec=5.0)
         rclpy.try_shutdown()
     return status
 
