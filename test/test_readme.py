@@ -58,9 +58,11 @@ def scratch_checkout(tmp_path: Path) -> Path:
 
 
 def run_block(source: str, cwd: Path, timeout_s: float) -> subprocess.CompletedProcess:
+    # A ROS domain of the block's own (1..100; the session's nodes live in 100..199): the
+    # block's nodes and clients must not meet a node another test left running.
+    env = dict(os.environ, ROS_DOMAIN_ID=str((os.getpid() + 17) % 100 + 1))
     return subprocess.run(["bash", "-eo", "pipefail", "-c", source], cwd=cwd,
-                          capture_output=True, text=True, timeout=timeout_s,
-                          env=dict(os.environ))
+                          capture_output=True, text=True, timeout=timeout_s, env=env)
 
 
 TEXT = README.read_text(encoding="utf-8")
