@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 from pathlib import Path
+from typing import Any
 
 from lstm_planner_core.cli import UserError
 
@@ -64,10 +65,7 @@ def run(args: argparse.Namespace) -> int:
     """Run ``benchmark`` with parsed arguments; returns the exit code."""
     from lstm_planner_core.benchmark import (BenchmarkConfig, markdown_table, run_benchmark,
                                              save_png, write_json, write_ompl_log)
-    from lstm_planner_core.cli_plan import default_model_dir
     from lstm_planner_core.map_io import load_map
-    from lstm_planner_core.planner import (LearnedPlanner, ModelLoadError, PlannerConfig,
-                                           PlannerConfigError)
 
     if args.max_maps < 1:
         raise UserError("--max-maps must be >= 1")
@@ -81,12 +79,7 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(str(exc)) from exc
     paths = (args.maps or _default_maps())[:args.max_maps]
     maps = [(p.stem, load_map(p)) for p in paths]
-    model_dir = args.model if args.model is not None else default_model_dir()
-    try:
-        planner = LearnedPlanner.from_model_dir(model_dir, PlannerConfig(
-            device=args.device, network_attempts=args.attempts))
-    except (ModelLoadError, PlannerConfigError) as exc:
-        raise UserError(str(exc)) from exc
+    model_dir, planner = _planner(args)
     report = run_benchmark(planner, maps, config, model=str(model_dir),
                            progress=lambda msg: print(msg, file=sys.stderr, flush=True))
     try:
@@ -106,11 +99,8 @@ def run(args: argparse.Namespace) -> int:
 def _run_real_maps(args: argparse.Namespace) -> int:
     """The real-map benchmark (``--queries scenario`` or CSV files)."""
     from lstm_planner_core import benchmark_maps as bm
-    from lstm_planner_core.cli_plan import default_model_dir
     from lstm_planner_core.map_io import load_map
     from lstm_planner_core.movingai import MovingAIError, queries_path, read_queries
-    from lstm_planner_core.planner import (LearnedPlanner, ModelLoadError, PlannerConfig,
-                                           PlannerConfigError)
 
     if not args.maps:
         raise UserError("the real-map benchmark needs --maps (e.g. from `lstm-planner maps "
@@ -129,12 +119,7 @@ def _run_real_maps(args: argparse.Namespace) -> int:
         maps = [(p.stem, load_map(p), read_queries(q)) for p, q in zip(paths, csvs)]
     except (ValueError, MovingAIError) as exc:
         raise UserError(str(exc)) from exc
-    model_dir = args.model if args.model is not None else default_model_dir()
-    try:
-        planner = LearnedPlanner.from_model_dir(model_dir, PlannerConfig(
-            device=args.device, network_attempts=args.attempts))
-    except (ModelLoadError, PlannerConfigError) as exc:
-        raise UserError(str(exc)) from exc
+    model_dir, planner = _planner(args)
     rows, drawn = bm.run(planner, maps, config,
                          progress=lambda msg: print(msg, file=sys.stderr, flush=True))
     table = bm.markdown(rows, str(model_dir), config)
@@ -148,3 +133,16 @@ def _run_real_maps(args: argparse.Namespace) -> int:
     print(table)
     print(f"wrote {args.out_dir}/benchmark_maps.md, .png, .json", file=sys.stderr)
     return 0
+
+
+def _planner(args: argparse.Namespace) -> tuple[Path, Any]:
+    """The model directory and the planner the benchmark runs (the shipped model by default)."""
+    from lstm_planner_core.cli_plan import default_model_dir
+    from lstm_planner_core.planner import (LearnedPlanner, ModelLoadError, PlannerConfig,
+                                           PlannerConfigError)
+    model_dir = args.model if args.model is not None else default_model_dir()
+    try:
+        return model_dir, LearnedPlanner.from_model_dir(model_dir, PlannerConfig(
+            device=args.device, network_attempts=args.attempts))
+    except (ModelLoadError, PlannerConfigError) as exc:
+        raise UserError(str(exc)) from exc

@@ -36,10 +36,9 @@ import numpy as np
 from scipy import ndimage
 
 from lstm_planner_core import native
+from lstm_planner_core.cell_walk import CellWalkChecker
 
 _SQRT2 = float(np.float32(math.sqrt(2.0)))
-# Cells within this distance of a segment count as touched by the pulling's check.
-_TOL = 1e-6
 # lp_search_* return codes.
 _NO_PATH, _TIMEOUT, _ERROR = 0, -1, -2
 
@@ -248,60 +247,12 @@ class _PythonSearch:
         padded = np.zeros((rows + 2, cols + 2), dtype=bool)
         padded[1:-1, 1:-1] = ~blocked
         self.free = padded.ravel().tolist()
-
-    def _cell_blocked(self, cx: int, cy: int) -> bool:
-        if cx < 0 or cy < 0 or cx >= self.cols or cy >= self.rows:
-            return True
-        return not self.free[(cy + 1) * self.stride + cx + 1]
-
-    def _corner_blocked(self, x: int, y: int) -> bool:
-        cb = self._cell_blocked
-        return cb(x - 1, y - 1) or cb(x, y - 1) or cb(x - 1, y) or cb(x, y)
-
-    def _point_blocked(self, x: float, y: float) -> bool:
-        if not (0.0 <= x <= self.cols and 0.0 <= y <= self.rows):
-            return True
-        for iy in range(math.floor(y - _TOL), math.floor(y + _TOL) + 1):
-            for ix in range(math.floor(x - _TOL), math.floor(x + _TOL) + 1):
-                if self._cell_blocked(ix, iy):
-                    return True
-        return False
+        self._walk = CellWalkChecker(blocked, 1.0, (0.0, 0.0))
 
     def segment_blocked(self, x0: float, y0: float, x1: float, y1: float) -> bool:
-        """The C kernel's conservative cell walk."""
-        if self._point_blocked(x0, y0) or self._point_blocked(x1, y1):
-            return True
-        dx, dy = x1 - x0, y1 - y0
-        ix, iy = math.floor(x0), math.floor(y0)
-        sx = 1 if dx > 0 else (-1 if dx < 0 else 0)
-        sy = 1 if dy > 0 else (-1 if dy < 0 else 0)
-        tdx = abs(1.0 / dx) if sx else math.inf
-        tdy = abs(1.0 / dy) if sy else math.inf
-        tx = ((ix + 1 - x0) / dx if sx > 0 else (ix - x0) / dx) if sx else math.inf
-        ty = ((iy + 1 - y0) / dy if sy > 0 else (iy - y0) / dy) if sy else math.inf
-        while True:
-            if tx <= ty:
-                if tx > 1.0:
-                    return False
-                line = ix + 1 if sx > 0 else ix
-                y = y0 + tx * dy
-                ry = round(y)
-                if abs(y - ry) <= _TOL and self._corner_blocked(line, int(ry)):
-                    return True
-                ix += sx
-                tx += tdx
-            else:
-                if ty > 1.0:
-                    return False
-                line = iy + 1 if sy > 0 else iy
-                x = x0 + ty * dx
-                rx = round(x)
-                if abs(x - rx) <= _TOL and self._corner_blocked(int(rx), line):
-                    return True
-                iy += sy
-                ty += tdy
-            if self._cell_blocked(ix, iy):
-                return True
+        """The conservative cell walk (:class:`CellWalkChecker`, the same rule as the C
+        kernel's walk: cells within 1e-6 cells of the segment count as touched)."""
+        return self._walk.segment_blocked(x0, y0, x1, y1)
 
     def pull(self, pts: np.ndarray) -> np.ndarray:
         p = pts.tolist()

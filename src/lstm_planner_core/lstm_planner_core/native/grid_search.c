@@ -189,6 +189,33 @@ static int64_t trace(Search *s, int32_t goal)
     return n;
 }
 
+/* Empty the heap and queue the start cell (g = 0). Returns 0 when memory ran out. */
+static int open_start(Search *s, int32_t start, int64_t gx, int64_t gy, uint32_t reached)
+{
+    const int64_t W = s->stride;
+    s->heap_size = 0;
+    s->node[start].g = 0.0f;
+    s->node[start].parent = -1;
+    s->node[start].stamp = reached;
+    return heap_push(s, octile(start % W - gx, start / W - gy), 0.0f, start);
+}
+
+/* The next heap entry that is still current (not closed, not superseded by a lower g),
+ * closed now; 0 when the heap is empty. */
+static int pop_open(Search *s, uint32_t closed, Item *out)
+{
+    while (s->heap_size > 0) {
+        const Item it = heap_pop(s);
+        Node *nu = &s->node[it.node];
+        if (nu->stamp == closed || it.g > nu->g)
+            continue;
+        nu->stamp = closed;
+        *out = it;
+        return 1;
+    }
+    return 0;
+}
+
 /* Straight jump from padded (x, y) in direction (dx, 0) or (0, dy): the first cell that is
  * the goal or has a forced neighbour (a free side cell whose cell behind is blocked), or -1
  * where the way is blocked first. */
@@ -222,19 +249,12 @@ static int64_t jps(Search *s, int32_t start, int32_t goal, double deadline)
     const uint8_t *fr = s->free;
     const int64_t gx = goal % W, gy = goal / W;
     const uint32_t reached = 2 * s->gen, closed = reached + 1;
-    s->heap_size = 0;
-    s->node[start].g = 0.0f;
-    s->node[start].parent = -1;
-    s->node[start].stamp = reached;
-    if (!heap_push(s, octile(start % W - gx, start / W - gy), 0.0f, start))
+    if (!open_start(s, start, gx, gy, reached))
         return -2;
-    while (s->heap_size > 0) {
-        const Item it = heap_pop(s);
+    Item it;
+    while (pop_open(s, closed, &it)) {
         const int32_t u = it.node;
         Node *nu = &s->node[u];
-        if (nu->stamp == closed || it.g > nu->g)
-            continue;
-        nu->stamp = closed;
         if (u == goal)
             return trace(s, goal);
         if ((++s->expanded & 255) == 1 && now_s() > deadline)
@@ -319,19 +339,11 @@ static int64_t astar(Search *s, int32_t start, int32_t goal, double deadline)
     const int32_t side_a[4] = {1, -1, 1, -1};
     const int32_t side_b[4] = {(int32_t)W, (int32_t)W, (int32_t)-W, (int32_t)-W};
     const uint8_t *fr = s->free;
-    s->heap_size = 0;
-    s->node[start].g = 0.0f;
-    s->node[start].parent = -1;
-    s->node[start].stamp = reached;
-    if (!heap_push(s, octile(start % W - gx, start / W - gy), 0.0f, start))
+    if (!open_start(s, start, gx, gy, reached))
         return -2;
-    while (s->heap_size > 0) {
-        const Item it = heap_pop(s);
+    Item it;
+    while (pop_open(s, closed, &it)) {
         const int32_t u = it.node;
-        Node *nu = &s->node[u];
-        if (nu->stamp == closed || it.g > nu->g)
-            continue;
-        nu->stamp = closed;
         if (u == goal)
             return trace(s, goal);
         if ((++s->expanded & 1023) == 1 && now_s() > deadline)
