@@ -106,3 +106,14 @@ def test_network_paths_are_reproducible_bit_for_bit() -> None:
         starts, goals = paper_queries(0, 30)
         runs.append(digest(planner.plan_batch(occ, starts, goals, allow_repair=False)))
     assert runs[0] == runs[1]
+
+
+def test_the_planner_recalls_with_the_models_own_settings() -> None:
+    """Deployed = evaluated: the step limit is the checkpoint's unless the config sets one."""
+    for name in ("paper", "general"):
+        planner = LearnedPlanner.from_model_dir(ROOT / "models" / name, PlannerConfig())
+        model = planner.proposer.model
+        assert planner.proposer.max_steps == model_recall_config(model).max_steps
+        mine = LearnedPlanner.from_model_dir(ROOT / "models" / name,
+                                             PlannerConfig(max_recall_steps=7))
+        assert mine.proposer.max_steps == 7

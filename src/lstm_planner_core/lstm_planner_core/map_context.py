@@ -177,16 +177,6 @@ def map_digest(occupancy: OccupancyMap, blocking: BlockingConfig) -> bytes:
     return h.digest()
 
 
-def query_seed(digest: bytes, start_m: np.ndarray, goal_m: np.ndarray, salt: int = 0) -> int:
-    """A 31-bit sampling seed from the map digest, the query's exact bytes and a salt."""
-    h = hashlib.blake2b(digest_size=8)
-    h.update(digest)
-    h.update(np.asarray(start_m, dtype=np.float64).tobytes())
-    h.update(np.asarray(goal_m, dtype=np.float64).tobytes())
-    h.update(np.int64(salt).tobytes())
-    return int.from_bytes(h.digest(), "little") & 0x7FFFFFFF
-
-
 class MapCache:
     """Contexts by content digest (LRU), bounded by count and by bytes, with a weak identity
     index to skip re-hashing a map object seen before.

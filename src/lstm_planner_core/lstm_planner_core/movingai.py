@@ -50,10 +50,6 @@ class Queries:
     def __len__(self) -> int:
         return int(self.starts_m.shape[0])
 
-    def head(self, n: int) -> "Queries":
-        """The first ``n`` queries."""
-        return Queries(self.starts_m[:n], self.goals_m[:n], self.optimal_m[:n])
-
 
 def read_map(path: str | os.PathLike, resolution_m: float = 0.05,
              origin_xy_m: tuple[float, float] = (0.0, 0.0)) -> OccupancyMap:

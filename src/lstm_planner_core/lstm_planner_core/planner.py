@@ -48,7 +48,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from lstm_planner_core.grid_search import SearchResult, SearchStatus
-from lstm_planner_core.map_context import MapCache, MapContext, map_digest, query_seed
+from lstm_planner_core.map_context import MapCache, MapContext, map_digest
 from lstm_planner_core.map_limits import MapLimitError
 from lstm_planner_core.network_policy import NetworkPolicy, decide, length_m
 from lstm_planner_core.occupancy_map import OccupancyMap
@@ -60,7 +60,7 @@ from lstm_planner_core.symmetric_recall import first_free
 LOG = logging.getLogger(__name__)
 
 __all__ = ["LearnedPlanner", "MapContext", "ModelLoadError", "NetworkMode", "NetworkProposer",
-           "PathProposer", "PlannerConfig", "PlannerConfigError", "map_digest", "query_seed"]
+           "PathProposer", "PlannerConfig", "PlannerConfigError", "map_digest"]
 
 
 @dataclass(frozen=True)

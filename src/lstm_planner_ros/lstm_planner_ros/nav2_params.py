@@ -7,7 +7,6 @@ ValueError with the reason, at start-up and for every later ``set_parameters``.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
@@ -18,7 +17,7 @@ from lstm_planner_core.start_escape import EscapeConfig
 from lstm_planner_core.symmetric_recall import MAX_ATTEMPTS
 from rcl_interfaces.msg import ParameterType
 
-from lstm_planner_ros.parameters import ParameterSpec
+from lstm_planner_ros.parameters import ParameterSpec, finite_value
 
 # Nav2's default behaviour trees ask for this planner_id.
 DEFAULT_PLANNER_ID = "GridBased"
@@ -123,13 +122,13 @@ def nav2_settings_from_values(values: Mapping[str, Any]) -> Nav2Settings:
     Raises:
         ValueError: the reason the first invalid value is rejected.
     """
-    wait = _finite(values, "map_wait_timeout")
+    wait = finite_value(values, "map_wait_timeout")
     if wait < 0.0:
         raise ValueError(f"map_wait_timeout must be >= 0 s, got {wait}")
-    reach = _finite(values, "start_escape_max_distance")
+    reach = finite_value(values, "start_escape_max_distance")
     if reach <= 0.0:
         raise ValueError(f"start_escape_max_distance must be > 0 m, got {reach}")
-    interval = _finite(values, "replan_min_interval")
+    interval = finite_value(values, "replan_min_interval")
     if interval < 0.0:
         raise ValueError(f"replan_min_interval must be >= 0 s, got {interval}")
     cost = int(values["costmap_blocking_cost"])
@@ -155,10 +154,3 @@ def nav2_settings_from_values(values: Mapping[str, Any]) -> Nav2Settings:
                             min_interval_s=interval),
         replan_network_attempts=attempts)
 
-
-def _finite(values: Mapping[str, Any], name: str) -> float:
-    """values[name] as a finite float, else ValueError."""
-    value = float(values[name])
-    if not math.isfinite(value):
-        raise ValueError(f"{name} must be finite, got {value}")
-    return value

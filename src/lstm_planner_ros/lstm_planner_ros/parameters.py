@@ -239,13 +239,13 @@ def planner_settings_from_values(values: Mapping[str, Any],
     Raises:
         ValueError: the reason the first invalid value is rejected.
     """
-    goal_tolerance = _finite(values, "goal_tolerance")
+    goal_tolerance = finite_value(values, "goal_tolerance")
     if goal_tolerance <= 0.0:
         raise ValueError(f"goal_tolerance must be > 0 m, got {goal_tolerance}")
-    budget = _finite(values, "repair_time_budget")
+    budget = finite_value(values, "repair_time_budget")
     if budget <= 0.0:
         raise ValueError(f"repair_time_budget must be > 0 s, got {budget}")
-    radius = _finite(values, "robot_radius")
+    radius = finite_value(values, "robot_radius")
     if radius < 0.0:
         raise ValueError(f"robot_radius must be >= 0 m, got {radius}")
     steps = int(values["max_recall_steps"])
@@ -290,7 +290,7 @@ def planner_settings_from_values(values: Mapping[str, Any],
                                max_queued_requests=queued)
 
 
-def _finite(values: Mapping[str, Any], name: str) -> float:
+def finite_value(values: Mapping[str, Any], name: str) -> float:
     """values[name] as a finite float, else ValueError."""
     value = float(values[name])
     if not math.isfinite(value):
