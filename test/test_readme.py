@@ -82,6 +82,9 @@ def test_every_cli_command_in_the_readme_parses(args):
     assert getattr(parsed, "func", None) is not None, args
 
 
+# The tour trains and evaluates models and runs two nodes: minutes on a busy 2-core machine, so
+# it has its own pytest timeout, above the block's.
+@pytest.mark.timeout(960)
 def test_readme_quick_tour_runs_as_written(tmp_path):
     clone = scratch_checkout(tmp_path)
     res = run_block(BLOCKS["quick-tour"], clone, timeout_s=900)

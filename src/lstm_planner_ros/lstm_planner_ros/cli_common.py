@@ -16,6 +16,8 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.utilities import remove_ros_args
 
+from lstm_planner_ros.spinning import stop_on_sigint
+
 
 def split_argv(argv: Sequence[str] | None) -> tuple[list[str], list[str]]:
     """(all args for rclpy.init, the non-ROS args for argparse) of a command line."""
@@ -60,6 +62,7 @@ def run_command(name: str, body: Callable[[Node, argparse.Namespace], int],
     """Parse args, init rclpy, make a node ``name``, run ``body``, shut down; exit status."""
     full, rest = split_argv(argv)
     args = parser.parse_args(rest)
+    stop_on_sigint()
     rclpy.init(args=full)
     node: Node | None = None
     try:

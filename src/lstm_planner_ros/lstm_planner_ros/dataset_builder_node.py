@@ -52,7 +52,7 @@ from rclpy.node import Node
 
 from lstm_planner_ros import conversions as conv
 from lstm_planner_ros.builder_backend import declare_build_backend
-from lstm_planner_ros.spinning import spin_until_shutdown
+from lstm_planner_ros.spinning import spin_until_shutdown, stop_on_sigint
 from lstm_planner_ros.dataset_goals import (DEFAULT_MAX_PAIRS_PER_MAP, DEFAULT_MAX_RANDOM_MAPS,
                                             BuilderLimits, DatasetGoalError, available_cores,
                                             dataset_dir, prepare_data_root)
@@ -314,6 +314,7 @@ def _same_map(a: OccupancyMap, b: OccupancyMap) -> bool:
 
 def main(args: list[str] | None = None) -> int:
     """Entry point (``ros2 run lstm_planner_ros dataset_builder_node``)."""
+    stop_on_sigint()
     rclpy.init(args=args)
     node: DatasetBuilderNode | None = None
     executor = MultiThreadedExecutor(num_threads=4)

@@ -53,7 +53,7 @@ from lstm_planner_ros.parameters import (PLANNER_PARAMETERS, PlannerNodeSettings
                                          planner_settings_from_values)
 from lstm_planner_ros.plan_service import SPARE_THREADS, Admission, PlanWorker
 from lstm_planner_ros.qos import GOAL_QOS, MAP_QOS, PLAN_QOS, POSE_QOS, SERVICE_QOS
-from lstm_planner_ros.spinning import spin_until_shutdown
+from lstm_planner_ros.spinning import spin_until_shutdown, stop_on_sigint
 
 NODE_NAME = "planner_node"
 # Edge (cells) of the empty map planned on once at start-up.
@@ -378,6 +378,7 @@ class PlannerNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     """Entry point (``ros2 run lstm_planner_ros planner_node``); returns the exit status."""
+    stop_on_sigint()
     rclpy.init(args=args)
     node: PlannerNode | None = None
     status = 0
