@@ -23,12 +23,13 @@ from lstm_planner_core.cli import build_parser
 ROOT = Path(__file__).resolve().parents[1]
 README = ROOT / "README.md"
 LINKED = (".venv", "install", "scripts", "models", "src", "test")
-MARKED_BLOCK = re.compile(r"<!-- readme-test: ([\w-]+) -->\s*\n```bash\n(.*?)\n```", re.S)
+MARKED_BLOCK = re.compile(r"<!-- readme-test: ([\w-]+) -->\s*\n```(bash|python)\n(.*?)\n```",
+                          re.S)
 
 
 def marked_blocks(text: str) -> dict[str, str]:
-    """{name: bash source} of every block marked for this test."""
-    return {m.group(1): m.group(2) for m in MARKED_BLOCK.finditer(text)}
+    """{name: source} of every block marked for this test (bash or Python)."""
+    return {m.group(1): m.group(3) for m in MARKED_BLOCK.finditer(text)}
 
 
 def shown_cli_commands(text: str) -> list[str]:
@@ -70,7 +71,17 @@ BLOCKS = marked_blocks(TEXT)
 
 
 def test_readme_has_the_marked_blocks():
-    assert {"quick-tour", "environment"} <= set(BLOCKS)
+    assert {"quick-tour", "environment", "python-api"} <= set(BLOCKS)
+
+
+def test_readme_python_example_runs_as_written(tmp_path):
+    clone = scratch_checkout(tmp_path)
+    script = clone / "example.py"
+    script.write_text(BLOCKS["python-api"] + "\n", encoding="utf-8")
+    res = subprocess.run([str(ROOT / "scripts" / "with_env.sh"), "python", str(script)],
+                         cwd=clone, capture_output=True, text=True, timeout=240)
+    assert res.returncode == 0, res.stderr[-3000:]
+    assert re.fullmatch(r"SUCCESS (direct|network|search) \(\d+, 2\)\n", res.stdout), res.stdout
 
 
 @pytest.mark.parametrize("args", shown_cli_commands(TEXT))

@@ -2,7 +2,7 @@
 # Run the whole pipeline with scripts/train_general.sh (maps -> dataset -> CAE -> LSTM ->
 # evaluation -> models/general with its card). Built on improved.yaml; the additions are marked
 # "general". The lever that matters on unseen maps is the local view (patch_size: the 25 x 25
-# cells of the map around each node as an extra input; scripts/experiments/local_patch.py
+# cells of the map around each node as an extra input; docs/experiments/local_patch.py
 # measured unseen Cs -> Cg 14.9 -> 42.3% with a 15 x 15 one at a small scale; 25 beat 15 at full
 # scale, see models/general's card). general_finetune.yaml continues from this run. Sized for
 # the 2-core CPU (~1.5 h); with an accelerator, raise epochs, use augment: dihedral, more maps.

@@ -34,6 +34,7 @@ from typing import Any
 
 import torch
 
+from lstm_planner_core.errors import LstmPlannerError
 from lstm_planner_core.networks import (CAE, CAEConfig, ConfigError, PathLSTM, PathLSTMConfig,
                                         config_from_dict)
 
@@ -45,7 +46,7 @@ MODEL_FILE = "model.pt"
 """File name of the complete (CAE + LSTM) model inside a model directory."""
 
 
-class CheckpointError(ValueError):
+class CheckpointError(LstmPlannerError, ValueError):
     """Raised for a checkpoint that is missing, corrupt, of another kind or format version."""
 
 

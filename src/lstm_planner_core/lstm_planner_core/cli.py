@@ -4,8 +4,8 @@ Every sub-command module exposes ``register(subparsers)``, which adds its parser
 ``func`` (taking the parsed args, returning an exit code). Errors a user can fix (bad arguments,
 unreadable or malformed files, maps beyond the limits, files that are not checkpoints of this
 project) are reported as one line on stderr with exit code 2, never a traceback. They are the
-project's own error types (:data:`USER_ERROR_TYPES`) and OSError; anything else is a bug and
-keeps its traceback (exit code 1).
+project's own errors (:class:`~lstm_planner_core.errors.LstmPlannerError`) and OSError; anything
+else is a bug and keeps its traceback (exit code 1).
 
 Exit codes: 0 done; 1 an internal error (traceback), or a dataset build that stopped
 incomplete; 2 bad input (one line ``lstm-planner COMMAND: error: ...``, also argparse's usage
@@ -20,6 +20,8 @@ import importlib
 import sys
 from collections.abc import Iterator
 
+from lstm_planner_core.errors import LstmPlannerError
+
 # Sub-command modules, in the order `--help` lists them.
 SUBCOMMAND_MODULES = (
     "lstm_planner_core.cli_maps",
@@ -31,35 +33,18 @@ SUBCOMMAND_MODULES = (
 )
 
 
-# The project's own error types a user's input can cause, by (module, class): they are looked
-# up among the modules already imported, so that `--help` loads neither torch nor OMPL.
-USER_ERROR_TYPES = (
-    ("lstm_planner_core.occupancy_map", "MapError"),   # also MapLimitError
-    ("lstm_planner_core.dataset", "DatasetError"),
-    ("lstm_planner_core.checkpoint", "CheckpointError"),
-    ("lstm_planner_core.networks", "ConfigError"),
-    ("lstm_planner_core.planner", "PlannerConfigError"),
-    ("lstm_planner_core.planner", "ModelLoadError"),
-    ("lstm_planner_core.frames", "FrameError"),
-    ("lstm_planner_core.recall", "RecallError"),
-)
 EXIT_USER_ERROR = 2
 EXIT_INTERRUPTED = 130
 
 
-class UserError(Exception):
+class UserError(LstmPlannerError):
     """An error the user can fix; printed as one line, exit code 2."""
 
 
-def _user_error_types() -> tuple[type[BaseException], ...]:
-    """UserError, OSError and those of :data:`USER_ERROR_TYPES` whose module is loaded."""
-    types: list[type[BaseException]] = [UserError, OSError]
-    for module_name, name in USER_ERROR_TYPES:
-        module = sys.modules.get(module_name)
-        error = getattr(module, name, None) if module is not None else None
-        if isinstance(error, type) and issubclass(error, BaseException):
-            types.append(error)
-    return tuple(types)
+# What a user's input can cause: the package's own errors (bad maps, configs, checkpoints,
+# datasets) and files that cannot be read or written. Anything else is a bug and keeps its
+# traceback.
+USER_ERRORS: tuple[type[BaseException], ...] = (LstmPlannerError, OSError)
 
 
 def one_line(exc: BaseException) -> str:
@@ -102,7 +87,7 @@ def main(argv: list[str] | None = None) -> int:
         print("lstm-planner: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
     except Exception as exc:
-        if not isinstance(exc, _user_error_types()):
+        if not isinstance(exc, USER_ERRORS):
             raise  # a bug: keep its traceback
         print(f"lstm-planner {args.command}: error: {_describe(exc)}", file=sys.stderr)
         return EXIT_USER_ERROR
@@ -126,7 +111,7 @@ def user_input(what: str) -> Iterator[None]:
     try:
         yield
     except (ValueError, TypeError, OverflowError) as exc:
-        if isinstance(exc, _user_error_types()):
+        if isinstance(exc, USER_ERRORS):
             raise
         raise UserError(f"{what}: {one_line(exc)}") from exc
 

@@ -84,6 +84,7 @@ from lstm_planner_core.collision import points_blocked, segments_blocked
 from lstm_planner_core.dataset_ray import BuildBackend
 from lstm_planner_core.environments import (GOAL_REGION, START_REGION, Box, Environment,
                                             EnvironmentConfig, generate_environment)
+from lstm_planner_core.errors import LstmPlannerError
 from lstm_planner_core.expert import ExpertConfig, ExpertPlanner
 from lstm_planner_core.occupancy_map import BlockingConfig, OccupancyMap
 from lstm_planner_core.shard_io import npz_bytes
@@ -103,7 +104,7 @@ _STALE_TMP = re.compile(r"^\.(manifest\.json|shard_\d{5,}\.npz)\.lstm-planner-tm
 _PR_SET_PDEATHSIG = 1
 
 
-class DatasetError(ValueError):
+class DatasetError(LstmPlannerError, ValueError):
     """A dataset directory that cannot be built into or loaded (mismatch, corruption)."""
 
 

@@ -26,13 +26,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from lstm_planner_core.errors import LstmPlannerError
 from lstm_planner_core.occupancy_map import OccupancyMap
 
 NET_SIZE_CELLS = 100
 """Edge length of the network's input image, in network cells."""
 
 
-class FrameError(ValueError):
+class FrameError(LstmPlannerError, ValueError):
     """Raised for a mask or point array that does not fit the frame."""
 
 

@@ -12,11 +12,13 @@ from scipy import ndimage
 from scipy.sparse import coo_matrix, csr_matrix
 from scipy.sparse.csgraph import minimum_spanning_tree
 
+from lstm_planner_core.errors import LstmPlannerError
+
 FOUR_CONNECTED = ndimage.generate_binary_structure(2, 1)
 """The planner's neighbourhood: a free region is connected through edges, not corners."""
 
 
-class MapFamilyError(ValueError):
+class MapFamilyError(LstmPlannerError, ValueError):
     """Raised for a bad generator request (family, size, resolution, config) or a failed map."""
 
 

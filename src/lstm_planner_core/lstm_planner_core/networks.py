@@ -38,6 +38,8 @@ from typing import Any
 import torch
 from torch import nn
 
+from lstm_planner_core.errors import LstmPlannerError
+
 IMAGE_SIZE = 100
 CODE_SIZE = 108
 POINT_DIM = 2
@@ -46,7 +48,7 @@ _ACTIVATIONS = ("relu", "tanh", "sigmoid", "linear")
 _OUTPUT_MODES = ("absolute", "residual", "cell")
 
 
-class ConfigError(ValueError):
+class ConfigError(LstmPlannerError, ValueError):
     """Raised for a network configuration that cannot be built."""
 
 

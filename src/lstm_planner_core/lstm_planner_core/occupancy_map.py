@@ -12,11 +12,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from lstm_planner_core.errors import LstmPlannerError
+
 UNKNOWN = -1
 DEFAULT_OCCUPIED_THRESHOLD = 65
 
 
-class MapError(ValueError):
+class MapError(LstmPlannerError, ValueError):
     """Raised for a map that cannot be used (bad shape, resolution, origin or values)."""
 
 

@@ -8,6 +8,7 @@ import math
 import re
 from dataclasses import dataclass, field
 
+from lstm_planner_core.errors import LstmPlannerError
 from lstm_planner_core.map_limits import MapLimits
 from lstm_planner_core.occupancy_map import BlockingConfig
 from lstm_planner_core.symmetric_recall import MAX_ATTEMPTS, check_attempts
@@ -15,7 +16,7 @@ from lstm_planner_core.symmetric_recall import MAX_ATTEMPTS, check_attempts
 _DEVICE_PATTERN = re.compile(r"^(cpu|auto|cuda(:\d+)?)$")
 
 
-class PlannerConfigError(ValueError):
+class PlannerConfigError(LstmPlannerError, ValueError):
     """Raised for a planner configuration that cannot be used."""
 
 

@@ -13,6 +13,7 @@ import numpy as np
 import torch
 
 from lstm_planner_core.checkpoint import CheckpointError, PathModel, load_model
+from lstm_planner_core.errors import LstmPlannerError
 from lstm_planner_core.frames import NetworkFrame
 from lstm_planner_core.map_context import MapContext
 from lstm_planner_core.planner_config import PlannerConfig
@@ -20,7 +21,7 @@ from lstm_planner_core.recall import Recaller, model_recall_config
 from lstm_planner_core.symmetric_recall import MAX_ATTEMPTS, SymmetricContexts, recall_under
 
 
-class ModelLoadError(RuntimeError):
+class ModelLoadError(LstmPlannerError, RuntimeError):
     """Raised when a model directory is missing, incomplete or holds a corrupt checkpoint."""
 
 

@@ -12,13 +12,14 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
+from lstm_planner_core.errors import LstmPlannerError
 from lstm_planner_core.networks import PathLSTM
 
 DTYPES = {"float32": np.float32, "float64": np.float64}
 _ENGINES = ("auto", "numpy", "native")
 
 
-class RecallError(ValueError):
+class RecallError(LstmPlannerError, ValueError):
     """Raised for recall inputs of the wrong shape or a configuration that cannot work."""
 
 

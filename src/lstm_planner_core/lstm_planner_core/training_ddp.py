@@ -41,6 +41,7 @@ import torch
 import torch.distributed as dist
 from torch.nn.parallel import DistributedDataParallel
 
+from lstm_planner_core.errors import LstmPlannerError
 from lstm_planner_core.networks import CAE, PathLSTM
 from lstm_planner_core.training import (LAST_FILE, LSTMData, LSTMTrainConfig, MapSamplesLike,
                                         OneProcess, TrainResult, lstm_loss, resolve_device,
@@ -50,7 +51,7 @@ from lstm_planner_core.training import (LAST_FILE, LSTMData, LSTMTrainConfig, Ma
 _COLLECTIVE_TIMEOUT = datetime.timedelta(minutes=60)
 
 
-class DistributedError(RuntimeError):
+class DistributedError(LstmPlannerError, RuntimeError):
     """torch.distributed cannot be used as asked (no torchrun environment, no GPU, ...)."""
 
 

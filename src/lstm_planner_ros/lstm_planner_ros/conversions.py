@@ -28,6 +28,8 @@ from lstm_planner_msgs.action import BuildDataset
 from lstm_planner_msgs.srv import PlanPath
 from nav_msgs.msg import MapMetaData, OccupancyGrid, Path
 
+from lstm_planner_ros.errors import LstmPlannerRosError
+
 if TYPE_CHECKING:  # the dataset stack (OMPL) is imported only by the builder's conversions
     from lstm_planner_core.dataset import BuildProgress, BuildSummary, DatasetConfig
 
@@ -38,7 +40,7 @@ _ORIGIN_YAW_TOLERANCE = 1e-6
 _UNIT_QUATERNION_TOLERANCE = 1e-3
 
 
-class ConversionError(ValueError):
+class ConversionError(LstmPlannerRosError, ValueError):
     """A message that cannot become a core object; ``code`` is the PlanPath error code."""
 
     def __init__(self, message: str, code: int = PlanPath.Response.INVALID_INPUT) -> None:

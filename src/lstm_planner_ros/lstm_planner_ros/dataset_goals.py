@@ -17,6 +17,8 @@ import re
 from dataclasses import dataclass
 from pathlib import Path
 
+from lstm_planner_ros.errors import LstmPlannerRosError
+
 # One path component of a dataset name.
 _COMPONENT = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]{0,127}$")
 # Most components in a dataset name ("a/b/c" has 3).
@@ -25,7 +27,7 @@ DEFAULT_MAX_RANDOM_MAPS = 10_000
 DEFAULT_MAX_PAIRS_PER_MAP = 10_000
 
 
-class DatasetGoalError(ValueError):
+class DatasetGoalError(LstmPlannerRosError, ValueError):
     """A goal the builder refuses (a name outside the data root, too much work)."""
 
 

@@ -46,6 +46,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from lstm_planner_ros import conversions as conv
+from lstm_planner_ros.errors import LstmPlannerRosError
 from lstm_planner_ros.nav2_bridge import Nav2Bridge
 from lstm_planner_ros.nav2_params import NAV2_PARAMETERS
 from lstm_planner_ros.parameters import (PLANNER_PARAMETERS, PlannerNodeSettings,
@@ -60,7 +61,7 @@ NODE_NAME = "planner_node"
 WARM_UP_CELLS = 100
 
 
-class StartupError(RuntimeError):
+class StartupError(LstmPlannerRosError, RuntimeError):
     """The node cannot start (invalid parameters, missing or corrupt model)."""
 
 

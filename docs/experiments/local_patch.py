@@ -8,7 +8,7 @@ The product has the idea since session 6 (``PathLSTMConfig.patch_size``, all eng
 script stays as the record of the measurement that chose it.
 
     scripts/with_env.sh env OPENBLAS_NUM_THREADS=1 PYTHONPATH=src/lstm_planner_core \
-        python scripts/experiments/local_patch.py P EPOCHS OUT.json      (P = 0: no patch)
+        python docs/experiments/local_patch.py P EPOCHS OUT.json      (P = 0: no patch)
 
 Needs ``data/general_cpu/dataset`` and ``runs/general_cpu/cae/model.pt`` (made by
 ``scripts/train_general.sh`` with MAPS=200 PAIRS=100 FILTER=resample NODES=32
