@@ -55,6 +55,7 @@ from scipy.sparse import csgraph
 from lstm_planner_core.cell_walk import CellWalkChecker
 from lstm_planner_core.collision import points_blocked, polyline_blocked
 from lstm_planner_core.occupancy_map import BlockingConfig, OccupancyMap
+from lstm_planner_core.validate import require_finite, require_int
 
 ou.setLogLevel(ou.LogLevel.LOG_WARN)
 
@@ -126,18 +127,12 @@ class ExpertConfig:
         except ValueError:
             names = ", ".join(t.value for t in Teacher)
             raise ValueError(f"unknown teacher {self.teacher!r} (expected one of {names})")
-        _require(math.isfinite(self.time_limit_s) and self.time_limit_s > 0.0,
-                 f"time_limit_s must be finite and > 0, got {self.time_limit_s}")
-        _require(math.isfinite(self.clearance_m) and self.clearance_m >= 0.0,
-                 f"clearance_m must be finite and >= 0, got {self.clearance_m}")
-        _require(math.isfinite(self.clearance_penalty) and self.clearance_penalty >= 0.0,
-                 f"clearance_penalty must be finite and >= 0, got {self.clearance_penalty}")
-        _require(self.max_iterations > 0,
-                 f"max_iterations must be > 0, got {self.max_iterations}")
-        _require(self.rrt_star_iterations >= 0,
-                 f"rrt_star_iterations must be >= 0, got {self.rrt_star_iterations}")
-        _require(math.isfinite(self.planner_range_m) and self.planner_range_m >= 0.0,
-                 f"planner_range_m must be finite and >= 0, got {self.planner_range_m}")
+        require_finite(self.time_limit_s, "time_limit_s", ValueError, above=0.0)
+        require_finite(self.clearance_m, "clearance_m", ValueError, at_least=0.0)
+        require_finite(self.clearance_penalty, "clearance_penalty", ValueError, at_least=0.0)
+        require_int(self.max_iterations, "max_iterations", ValueError)
+        require_int(self.rrt_star_iterations, "rrt_star_iterations", ValueError, minimum=0)
+        require_finite(self.planner_range_m, "planner_range_m", ValueError, at_least=0.0)
         _require(0.0 <= self.goal_bias <= 1.0,
                  f"goal_bias must be in [0, 1], got {self.goal_bias}")
         _require(0 <= self.bspline_steps <= 10,

@@ -28,6 +28,7 @@ import numpy as np
 
 from lstm_planner_core.errors import LstmPlannerError
 from lstm_planner_core.occupancy_map import OccupancyMap
+from lstm_planner_core.validate import require_int
 
 NET_SIZE_CELLS = 100
 """Edge length of the network's input image, in network cells."""
@@ -68,8 +69,7 @@ class NetworkFrame:
                 net_size_cells: int = NET_SIZE_CELLS) -> "NetworkFrame":
         """The frame of ``occupancy``'s geometry (its values do not matter)."""
         rows, cols = occupancy.height_cells, occupancy.width_cells
-        if net_size_cells < 1:
-            raise FrameError(f"net_size_cells must be >= 1, got {net_size_cells}")
+        require_int(net_size_cells, "net_size_cells", FrameError)
         side = max(rows, cols)
         pad_x, pad_y = (side - cols) // 2, (side - rows) // 2
         res = occupancy.resolution_m

@@ -18,6 +18,7 @@ from lstm_planner_core.map_family_tools import (MapFamilyError, check_probabilit
                                                 metres_to_cells, near, partition, positive_range,
                                                 random_boxes, random_spanning_tree, ranges,
                                                 rect_mask)
+from lstm_planner_core.validate import require_int
 
 Range = tuple[float, float]
 
@@ -282,8 +283,7 @@ class MazeConfig:
         if not self.styles or any(s not in ("kruskal", "division") for s in self.styles):
             raise MapFamilyError(f"styles must be a non-empty subset of ('kruskal', 'division'), "
                              f"got {self.styles!r}")
-        if self.kruskal_max_nodes < 1:
-            raise MapFamilyError(f"kruskal_max_nodes must be >= 1, got {self.kruskal_max_nodes}")
+        require_int(self.kruskal_max_nodes, "kruskal_max_nodes", MapFamilyError)
         check_probability("chamber_probability", self.chamber_probability)
 
 

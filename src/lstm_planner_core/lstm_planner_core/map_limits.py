@@ -20,6 +20,7 @@ import math
 from dataclasses import dataclass
 
 from lstm_planner_core.occupancy_map import MapError, OccupancyMap
+from lstm_planner_core.validate import require_finite, require_int
 
 DEFAULT_MAX_MAP_CELLS = 4096 * 4096
 DEFAULT_MIN_RESOLUTION_M = 1e-3
@@ -48,14 +49,9 @@ class MapLimits:
     max_abs_coordinate_m: float = DEFAULT_MAX_ABS_COORDINATE_M
 
     def __post_init__(self) -> None:
-        if isinstance(self.max_map_cells, bool) or not isinstance(self.max_map_cells, int) \
-                or self.max_map_cells < 1:
-            raise ValueError(f"max_map_cells must be an integer >= 1, got "
-                             f"{self.max_map_cells!r}")
+        require_int(self.max_map_cells, "max_map_cells", ValueError)
         for name in ("min_resolution_m", "max_resolution_m", "max_abs_coordinate_m"):
-            value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0.0):
-                raise ValueError(f"{name} must be finite and > 0, got {value!r}")
+            require_finite(getattr(self, name), name, ValueError, above=0.0)
         if self.max_resolution_m < self.min_resolution_m:
             raise ValueError(f"max_resolution_m {self.max_resolution_m} is below "
                              f"min_resolution_m {self.min_resolution_m}")

@@ -39,6 +39,7 @@ import torch
 from torch import nn
 
 from lstm_planner_core.errors import LstmPlannerError
+from lstm_planner_core.validate import require_int
 
 IMAGE_SIZE = 100
 CODE_SIZE = 108
@@ -198,8 +199,7 @@ class PathLSTMConfig:
     def __post_init__(self) -> None:
         for name in ("code_size", "code_hidden", "path_hidden", "hidden_size", "num_layers",
                      "hypotheses", "patch_hidden"):
-            if getattr(self, name) < 1:
-                raise ConfigError(f"{name} must be >= 1, got {getattr(self, name)}")
+            require_int(getattr(self, name), name, ConfigError)
         if self.patch_size < 0 or (self.patch_size and self.patch_size % 2 == 0):
             raise ConfigError(f"patch_size must be 0 or odd, got {self.patch_size}")
         if self.patch_offset and not self.patch_size:
@@ -589,7 +589,6 @@ def count_parameters(module: nn.Module) -> int:
 
 def set_torch_threads(num_threads: int) -> None:
     """Use at most ``num_threads`` intra-op threads (>= 1); the machine's 2 cores are shared."""
-    if num_threads < 1:
-        raise ConfigError(f"num_threads must be >= 1, got {num_threads}")
+    require_int(num_threads, "num_threads", ConfigError)
     torch.set_num_threads(int(num_threads))
 

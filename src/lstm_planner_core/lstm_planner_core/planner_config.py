@@ -12,6 +12,7 @@ from lstm_planner_core.errors import LstmPlannerError
 from lstm_planner_core.map_limits import MapLimits
 from lstm_planner_core.occupancy_map import BlockingConfig
 from lstm_planner_core.symmetric_recall import MAX_ATTEMPTS, check_attempts
+from lstm_planner_core.validate import require_finite, require_int
 
 _DEVICE_PATTERN = re.compile(r"^(cpu|auto|cuda(:\d+)?)$")
 
@@ -35,14 +36,11 @@ class NetworkMode(str, enum.Enum):
 
 
 def _positive_int(name: str, value: object) -> None:
-    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-        raise PlannerConfigError(f"{name} must be an integer >= 1, got {value!r}")
+    require_int(value, name, PlannerConfigError)
 
 
 def _positive_float(name: str, value: object) -> None:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) \
-            or not math.isfinite(value) or value <= 0.0:
-        raise PlannerConfigError(f"{name} must be finite and > 0, got {value!r}")
+    require_finite(value, name, PlannerConfigError, above=0.0)
 
 
 @dataclass(frozen=True)

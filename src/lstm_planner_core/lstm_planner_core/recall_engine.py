@@ -14,6 +14,7 @@ import torch
 
 from lstm_planner_core.errors import LstmPlannerError
 from lstm_planner_core.networks import PathLSTM
+from lstm_planner_core.validate import require_finite, require_int
 
 DTYPES = {"float32": np.float32, "float64": np.float64}
 _ENGINES = ("auto", "numpy", "native")
@@ -52,15 +53,11 @@ class RecallConfig:
     threads: int = 1
 
     def __post_init__(self) -> None:
-        if not np.isfinite(self.goal_threshold) or self.goal_threshold <= 0:
-            raise RecallError(f"goal_threshold must be > 0, got {self.goal_threshold}")
-        if self.max_steps < 1:
-            raise RecallError(f"max_steps must be >= 1, got {self.max_steps}")
+        require_finite(self.goal_threshold, "goal_threshold", RecallError, above=0.0)
+        require_int(self.max_steps, "max_steps", RecallError)
         if self.dtype not in DTYPES:
             raise RecallError(f"dtype must be one of {sorted(DTYPES)}, got {self.dtype!r}")
-        if isinstance(self.threads, bool) or not isinstance(self.threads, int) \
-                or self.threads < 1:
-            raise RecallError(f"threads must be an integer >= 1, got {self.threads!r}")
+        require_int(self.threads, "threads", RecallError)
         if self.engine not in _ENGINES:
             raise RecallError(f"engine must be one of {list(_ENGINES)}, got {self.engine!r}")
 

@@ -33,6 +33,7 @@ import numpy as np
 from lstm_planner_core.collision import points_blocked, segments_blocked
 from lstm_planner_core.occupancy_map import OccupancyMap
 from lstm_planner_core.planner_types import PlanResult, PlanStatus
+from lstm_planner_core.validate import require_finite
 
 _METRIC_SLACK = 1.09
 _START_OFFSET_CELLS = 1.5
@@ -54,11 +55,8 @@ class EscapeConfig:
     obstacle_penalty: float = 10.0
 
     def __post_init__(self) -> None:
-        if not (math.isfinite(self.max_distance_m) and self.max_distance_m > 0.0):
-            raise ValueError(f"max_distance_m must be finite and > 0, got {self.max_distance_m}")
-        if not (math.isfinite(self.obstacle_penalty) and self.obstacle_penalty >= 1.0):
-            raise ValueError(
-                f"obstacle_penalty must be finite and >= 1, got {self.obstacle_penalty}")
+        require_finite(self.max_distance_m, "max_distance_m", ValueError, above=0.0)
+        require_finite(self.obstacle_penalty, "obstacle_penalty", ValueError, at_least=1.0)
 
 
 class EscapeStatus(enum.Enum):
