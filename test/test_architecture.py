@@ -113,3 +113,19 @@ def test_no_module_is_longer_than_the_limit():
     long = {str(p.relative_to(ROOT)): n for p in files
             if (n := len(p.read_text(encoding="utf-8").splitlines())) > MAX_MODULE_LINES}
     assert long == {}
+
+
+def test_every_module_is_described_in_the_architecture_doc():
+    text = (ROOT / "docs" / "ARCHITECTURE.md").read_text(encoding="utf-8")
+    missing = []
+    for package_dir in (CORE_DIR, ROS_DIR):
+        for path in sorted(package_dir.rglob("*.py")):
+            if path.name == "__init__.py":
+                continue
+            rel = path.relative_to(package_dir)
+            named = path.name in text or f"`{path.stem}`" in text
+            if len(rel.parts) > 1:
+                named = named and f"`{rel.parts[0]}/`" in text
+            if not named:
+                missing.append(str(rel))
+    assert missing == []
