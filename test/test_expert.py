@@ -76,12 +76,17 @@ def test_the_seed_changes_rrt_paths(env, queries):
 
 
 def test_rrt_paper_node_counts_follow_bspline_subdivision(env, queries):
-    """smoothBSpline(k) turns v vertices into (v - 1) * 2^j + 1 nodes, j <= k."""
-    planner = ExpertPlanner(env.occupancy, config=CONFIGS[Teacher.RRT_PAPER])
+    """smoothBSpline(k) subdivides every segment of the reduced path j times, 1 <= j <= k: the
+    same query and seed without smoothing has v nodes, with it (v - 1) * 2^j + 1."""
+    steps = CONFIGS[Teacher.RRT_PAPER].bspline_steps
+    smoothed = ExpertPlanner(env.occupancy, config=CONFIGS[Teacher.RRT_PAPER])
+    raw = ExpertPlanner(env.occupancy,
+                        config=ExpertConfig(teacher=Teacher.RRT_PAPER, bspline_steps=0))
     starts, goals = queries
-    for k in range(4):
-        n = len(planner.plan(starts[k], goals[k], seed=k).path_m)
-        assert any((n - 1) % (2 ** j) == 0 and (n - 1) // (2 ** j) >= 1 for j in range(4))
+    for k in range(len(starts)):
+        n = len(smoothed.plan(starts[k], goals[k], seed=k).path_m)
+        v = len(raw.plan(starts[k], goals[k], seed=k).path_m)
+        assert v >= 2 and n - 1 in {(v - 1) * 2 ** j for j in range(1, steps + 1)}, (k, v, n)
 
 
 @pytest.mark.parametrize("teacher", list(Teacher))
