@@ -35,8 +35,9 @@ from nav_msgs.msg import OccupancyGrid, Path as PathMsg
 from rclpy.node import Node
 
 from lstm_planner_ros import conversions as conv
-from lstm_planner_ros.harness import (NodeProcess, RosoutWatcher, installed_executable,
-                                      spin_until, write_tiny_model)
+from lstm_planner_ros.cli_common import spin_until
+from lstm_planner_ros.node_process import NodeProcess, RosoutWatcher, installed_executable
+from lstm_planner_ros.tiny_model import write_tiny_model
 from lstm_planner_ros.qos import MAP_QOS, PLAN_QOS, POSE_QOS
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -27,6 +27,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+# These tests run install/: fail at once when it does not carry the sources (conftest.py).
+pytestmark = pytest.mark.usefixtures("fresh_install")
 ROOT = Path(__file__).resolve().parents[1]
 INSTALL = ROOT / "install"
 CLI = INSTALL / "lstm_planner_core" / "lib" / "lstm_planner_core" / "lstm-planner"
@@ -155,7 +157,7 @@ def _hostile_models(directory: Path, marker: Path) -> dict[str, Path]:
     torch.save({"format": "lstm-planner-checkpoint", "x": _RunsCommand(marker)},
                files["torch_archive"])
     good = directory / "good"
-    from lstm_planner_ros.harness import write_tiny_model
+    from lstm_planner_ros.tiny_model import write_tiny_model
     write_tiny_model(good)
     files["truncated"] = directory / "truncated.pt"
     files["truncated"].write_bytes((good / "model.pt").read_bytes()[:700])
@@ -194,7 +196,7 @@ def test_hostile_model_files_are_refused_without_running_anything(tmp_path, caps
 
 
 def test_planner_node_refuses_a_hostile_model_and_says_why(tmp_path):
-    from lstm_planner_ros.harness import NodeProcess, installed_executable
+    from lstm_planner_ros.node_process import NodeProcess, installed_executable
     marker = tmp_path / "code_ran"
     files = _hostile_models(tmp_path, marker)
     model_dir = tmp_path / "hostile_dir"

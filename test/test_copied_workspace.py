@@ -31,7 +31,7 @@ from nav_msgs.msg import OccupancyGrid, Path as PathMsg
 from rclpy.node import Node
 
 from lstm_planner_ros import conversions as conv
-from lstm_planner_ros.harness import NodeProcess, RosoutWatcher, installed_executable
+from lstm_planner_ros.node_process import NodeProcess, RosoutWatcher, installed_executable
 from lstm_planner_ros.qos import MAP_QOS, PLAN_QOS, POSE_QOS
 
 pytestmark = pytest.mark.slow

@@ -34,7 +34,7 @@ from nav_msgs.msg import OccupancyGrid
 from PIL import Image
 
 from lstm_planner_ros import conversions as conv
-from lstm_planner_ros.harness import write_tiny_model
+from lstm_planner_ros.tiny_model import write_tiny_model
 
 FAST_CASES = 150
 SLOW_CASES = 10_000

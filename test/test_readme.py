@@ -57,10 +57,11 @@ def scratch_checkout(tmp_path: Path) -> Path:
     return root
 
 
-def run_block(source: str, cwd: Path, timeout_s: float) -> subprocess.CompletedProcess:
-    # A ROS domain of the block's own (1..100; the session's nodes live in 100..199): the
-    # block's nodes and clients must not meet a node another test left running.
-    env = dict(os.environ, ROS_DOMAIN_ID=str((os.getpid() + 17) % 100 + 1))
+def run_block(source: str, cwd: Path, timeout_s: float,
+              domain_id: int) -> subprocess.CompletedProcess:
+    # A ROS domain of the block's own (conftest's spare_domain_id): the block's nodes and
+    # clients must not meet a node another test left running.
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain_id))
     return subprocess.run(["bash", "-eo", "pipefail", "-c", source], cwd=cwd,
                           capture_output=True, text=True, timeout=timeout_s, env=env)
 
@@ -82,9 +83,10 @@ def test_every_cli_command_in_the_readme_parses(args):
     assert getattr(parsed, "func", None) is not None, args
 
 
-def test_readme_quick_tour_runs_as_written(tmp_path):
+@pytest.mark.usefixtures("fresh_install")  # the blocks run the installed nodes
+def test_readme_quick_tour_runs_as_written(tmp_path, spare_domain_id):
     clone = scratch_checkout(tmp_path)
-    res = run_block(BLOCKS["quick-tour"], clone, timeout_s=900)
+    res = run_block(BLOCKS["quick-tour"], clone, timeout_s=900, domain_id=spare_domain_id)
     assert res.returncode == 0, f"stdout:\n{res.stdout[-4000:]}\nstderr:\n{res.stderr[-4000:]}"
     plan = json.loads(next(line for line in res.stdout.splitlines() if line.startswith("{")))
     assert plan["status"] == "SUCCESS" and plan["path"][0] == [-0.75, 0.75]
@@ -105,10 +107,11 @@ def test_readme_quick_tour_runs_as_written(tmp_path):
     assert summary["table3"]["mean_success_rate"] > 0.95
 
 
-def test_readme_environment_steps_put_the_commands_on_path(tmp_path):
+@pytest.mark.usefixtures("fresh_install")
+def test_readme_environment_steps_put_the_commands_on_path(tmp_path, spare_domain_id):
     clone = scratch_checkout(tmp_path)
     res = run_block(BLOCKS["environment"] + "\ncommand -v planner_node demo dataset_client",
-                    clone, timeout_s=300)
+                    clone, timeout_s=300, domain_id=spare_domain_id)
     assert res.returncode == 0, res.stderr[-3000:]
     assert '"status": "SUCCESS"' in res.stdout
     assert len([line for line in res.stdout.splitlines() if line.startswith("/")]) == 3

@@ -22,9 +22,12 @@ from rclpy.action import ActionClient
 from rclpy.node import Node
 
 from lstm_planner_ros import conversions as conv
-from lstm_planner_ros.harness import NodeProcess, installed_executable, spin_until
+from lstm_planner_ros.cli_common import spin_until
+from lstm_planner_ros.node_process import NodeProcess, installed_executable
 from lstm_planner_ros.qos import MAP_QOS
 
+# These tests run install/: fail at once when it does not carry the sources (conftest.py).
+pytestmark = pytest.mark.usefixtures("fresh_install")
 ROOT = Path(__file__).resolve().parents[1]
 TIMEOUT = 30.0
 TEACHER = "shortest_clearance"

@@ -16,8 +16,10 @@ from pathlib import Path
 
 import pytest
 
-from lstm_planner_ros.harness import NodeProcess, installed_executable
+from lstm_planner_ros.node_process import NodeProcess, installed_executable
 
+# These tests run install/: fail at once when it does not carry the sources (conftest.py).
+pytestmark = pytest.mark.usefixtures("fresh_install")
 ROOT = Path(__file__).resolve().parents[1]
 INSTALL = ROOT / "install"
 TIMEOUT_S = 60.0
@@ -60,8 +62,9 @@ def test_dataset_client_rejects_negative_counts_before_sending(tmp_path):
     assert res.returncode == 1 and "--maps must be >= 0" in res.stderr
 
 
-def test_dataset_client_without_server_says_so(tmp_path):
-    env = dict(os.environ, ROS_DOMAIN_ID=str((int(os.environ["ROS_DOMAIN_ID"]) + 1) % 100))
+def test_dataset_client_without_server_says_so(tmp_path, spare_domain_id):
+    # A domain where no builder runs.
+    env = dict(os.environ, ROS_DOMAIN_ID=str(spare_domain_id))
     res = subprocess.run(_client("--name", "x", "--timeout", "1"),
                          capture_output=True, text=True, timeout=60, env=env)
     assert res.returncode == 2 and "not found within 1 s" in res.stderr

@@ -34,11 +34,14 @@ from rclpy.node import Node
 
 import nav2_workspace
 from lstm_planner_ros import conversions as conv
-from lstm_planner_ros.harness import (NodeProcess, RosoutWatcher, installed_executable,
-                                      spin_until, write_tiny_model)
+from lstm_planner_ros.cli_common import spin_until
+from lstm_planner_ros.node_process import NodeProcess, RosoutWatcher, installed_executable
+from lstm_planner_ros.tiny_model import write_tiny_model
 from lstm_planner_ros.qos import MAP_QOS, PLAN_QOS, POSE_QOS, ROBOT_POSE_QOS
 from test_nav2_core import inflated_costmap
 
+# These tests run install/: fail at once when it does not carry the sources (conftest.py).
+pytestmark = pytest.mark.usefixtures("fresh_install")
 ROOT = Path(__file__).resolve().parents[1]
 INSTALL = ROOT / "install"
 START = (-0.75, 0.75)

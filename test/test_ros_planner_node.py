@@ -26,10 +26,13 @@ from rcl_interfaces.srv import SetParameters
 from rclpy.node import Node
 
 from lstm_planner_ros import conversions as conv
-from lstm_planner_ros.harness import (NodeProcess, RosoutWatcher, installed_executable,
-                                      spin_until, write_tiny_model)
+from lstm_planner_ros.cli_common import spin_until
+from lstm_planner_ros.node_process import NodeProcess, RosoutWatcher, installed_executable
+from lstm_planner_ros.tiny_model import write_tiny_model
 from lstm_planner_ros.qos import MAP_QOS, PLAN_QOS, POSE_QOS
 
+# These tests run install/: fail at once when it does not carry the sources (conftest.py).
+pytestmark = pytest.mark.usefixtures("fresh_install")
 ROOT = Path(__file__).resolve().parents[1]
 INSTALL = ROOT / "install"
 PARAMS_FILE = INSTALL / "lstm_planner_ros" / "share" / "lstm_planner_ros" / "config" / \

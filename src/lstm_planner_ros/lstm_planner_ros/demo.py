@@ -29,8 +29,9 @@ from rclpy.node import Node
 
 from lstm_planner_ros import conversions as conv
 from lstm_planner_ros.cli_common import print_path, split_argv, write_json, xy_arg
-from lstm_planner_ros.harness import (NodeProcess, RosoutWatcher, installed_executable,
-                                      spin_until, write_tiny_model)
+from lstm_planner_ros.cli_common import spin_until
+from lstm_planner_ros.node_process import NodeProcess, RosoutWatcher, installed_executable
+from lstm_planner_ros.tiny_model import write_tiny_model
 from lstm_planner_ros.parameters import (default_model_path, default_values,
                                          models_share_dir, planner_settings_from_values,
                                          share_dir)

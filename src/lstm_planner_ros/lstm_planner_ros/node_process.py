@@ -1,11 +1,11 @@
-"""Drive the nodes from outside, over real DDS: for the tests and the latency benchmark.
+"""Run an installed node as a subprocess and watch what it logs, over real DDS.
+
+The ``demo`` command runs planner_node this way (as ``ros2 run`` would); the benchmark
+scripts and the node tests use the same two classes.
 
 - :class:`NodeProcess` runs an installed node (``install/lstm_planner_ros/lib/...``) as a
   subprocess, its output in a log file, stopped with SIGINT (then SIGKILL) on close.
 - :class:`RosoutWatcher` collects /rosout lines of named nodes and waits for one.
-- :func:`spin_until` (from cli_common) spins a node until a condition holds, with a timeout.
-- :func:`write_tiny_model` saves an untrained, seeded tiny CAE + LSTM model directory, which is
-  enough to exercise the nodes (the planner's repair makes its paths valid).
 """
 
 from __future__ import annotations
@@ -13,12 +13,10 @@ from __future__ import annotations
 import os
 import signal
 import subprocess
-import time
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from pathlib import Path
 from typing import IO
 
-import rclpy
 from rcl_interfaces.msg import Log
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
@@ -121,23 +119,3 @@ class RosoutWatcher:
 
         spin_until(self.node, hit, timeout_s)
         return found[0] if found else None
-
-
-def write_tiny_model(model_dir: Path, seed: int = 0) -> Path:
-    """Save an untrained tiny CAE + LSTM as a model directory (``model_dir/model.pt``)."""
-    import torch
-    from lstm_planner_core.checkpoint import (MODEL_FILE, Provenance, cae_checkpoint_dict,
-                                              lstm_checkpoint_dict, save_checkpoint)
-    from lstm_planner_core.networks import CAE, CAEConfig, PathLSTM, PathLSTMConfig
-
-    torch.manual_seed(seed)
-    cae = CAE(CAEConfig(channels=(2, 2, 3)))
-    lstm = PathLSTM(PathLSTMConfig(code_size=cae.config.code_size, code_hidden=8,
-                                   path_hidden=8, hidden_size=8, num_layers=1))
-    # Plain strings only: the checkpoint is read back with weights_only=True.
-    provenance = Provenance(command="lstm_planner_ros.harness.write_tiny_model",
-                            versions={"torch": str(torch.__version__)})
-    cae_dict = cae_checkpoint_dict(cae, provenance=provenance)
-    save_checkpoint(lstm_checkpoint_dict(lstm, cae_dict, provenance=provenance),
-                    Path(model_dir) / MODEL_FILE)
-    return Path(model_dir)
