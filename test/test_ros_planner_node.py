@@ -9,7 +9,7 @@ makes them valid, which is what the node must publish. ROS traffic is isolated b
 from __future__ import annotations
 
 import math
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import numpy as np
@@ -22,7 +22,7 @@ from lstm_planner_msgs.srv import PlanPath
 from nav_msgs.msg import OccupancyGrid, Path as PathMsg
 from rcl_interfaces.msg import Parameter as ParameterMsg
 from rcl_interfaces.msg import ParameterType, ParameterValue
-from rcl_interfaces.srv import SetParameters
+from rcl_interfaces.srv import GetParameters, SetParameters
 from rclpy.node import Node
 
 from lstm_planner_ros import conversions as conv
@@ -56,6 +56,20 @@ def other_map() -> OccupancyMap:
     grid = np.zeros((40, 60), dtype=np.int8)
     grid[0:30, 28:32] = 100
     return OccupancyMap(grid, 0.05, (2.0, 3.0), "map")
+
+
+def clutter_map() -> OccupancyMap:
+    """200x200 cells of 0.01 m, a fifth of them blocked at random (seeded), corners kept free:
+    the straight line and the untrained network's paths collide, only the search solves it
+    (expanding hundreds of cells, so a starved budget runs out)."""
+    rng = np.random.default_rng(3)
+    grid = np.where(rng.random((200, 200)) < 0.2, 100, 0).astype(np.int8)
+    grid[:6, :6] = 0
+    grid[-6:, -6:] = 0
+    return OccupancyMap(grid, 0.01, (-1.0, -1.0), "map")
+
+
+CLUTTER_START, CLUTTER_GOAL = (-0.98, -0.98), (0.98, 0.98)
 
 
 @pytest.fixture(scope="module")
@@ -170,8 +184,8 @@ def call(driver: Node, request: PlanPath.Request, service: str = "plan_path") ->
 
 
 def request(start=START, goal=GOAL, occupancy: OccupancyMap | None = None,
-            frame: str = "map") -> PlanPath.Request:
-    req = PlanPath.Request()
+            frame: str = "map", allow_repair: bool = True) -> PlanPath.Request:
+    req = PlanPath.Request(allow_repair=allow_repair)
     for pose, xy in ((req.start, start), (req.goal, goal)):
         pose.header.frame_id = frame
         pose.pose.position.x, pose.pose.position.y = xy
@@ -296,9 +310,10 @@ def _nan_goal(req: PlanPath.Request) -> None:
     (lambda: request(goal=(3.0, 0.0)), R.GOAL_OUTSIDE_MAP),
     (lambda: request(start=(-3.0, 0.0)), R.START_OUTSIDE_MAP),
     (lambda: request(goal=(0.0, 0.0)), R.GOAL_OCCUPIED),
+    (lambda: request(start=(0.0, 0.0)), R.START_OCCUPIED),
     (lambda: request(frame="odom"), R.TF_ERROR),
 ], ids=["short-data", "zero-resolution", "nan-goal", "goal-outside", "start-outside",
-        "goal-occupied", "wrong-frame"])
+        "goal-occupied", "start-occupied", "wrong-frame"])
 def test_bad_service_request_gets_code_and_log_then_good_one_works(driver, nodes, rosout,
                                                                    make, code):
     since = rosout.mark()
@@ -316,6 +331,28 @@ def _mutated(mutate) -> PlanPath.Request:
     return req
 
 
+def clutter_request(allow_repair: bool = True) -> PlanPath.Request:
+    return request(CLUTTER_START, CLUTTER_GOAL, clutter_map(), allow_repair=allow_repair)
+
+
+def assert_search_solves_clutter(driver: Node) -> None:
+    """The clutter query, answered by the complete search (the guarantee at work)."""
+    answer = call(driver, clutter_request())
+    assert answer.error_code == R.NONE, answer.error_msg
+    assert answer.source == "search"
+    assert_valid_path(answer.path, clutter_map(), CLUTTER_START, CLUTTER_GOAL)
+
+
+def test_allow_repair_false_leaves_the_query_to_the_network_alone(driver, nodes):
+    # The same query twice: with the guarantee the search solves it; with allow_repair false
+    # only the (untrained) network may answer, and its path collides.
+    assert_search_solves_clutter(driver)
+    answer = call(driver, clutter_request(allow_repair=False))
+    assert answer.error_code == R.NO_VALID_PATH, (answer.error_code, answer.error_msg)
+    assert "repair off" in answer.error_msg and "collides" in answer.error_msg
+    assert len(answer.path.poses) == 0 and answer.source == ""
+
+
 # --- parameters ------------------------------------------------------------------------------
 
 def _set(driver: Node, name: str, value: ParameterValue):
@@ -330,8 +367,65 @@ def _set(driver: Node, name: str, value: ParameterValue):
         driver.destroy_client(client)
 
 
+def _get(driver: Node, name: str) -> ParameterValue:
+    client = driver.create_client(GetParameters, "/planner_node/get_parameters")
+    try:
+        assert client.wait_for_service(timeout_sec=TIMEOUT)
+        future = client.call_async(GetParameters.Request(names=[name]))
+        assert spin_until(driver, future.done, TIMEOUT)
+        return future.result().values[0]
+    finally:
+        driver.destroy_client(client)
+
+
 def _double(v: float) -> ParameterValue:
     return ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=v)
+
+
+def _bool(v: bool) -> ParameterValue:
+    return ParameterValue(type=ParameterType.PARAMETER_BOOL, bool_value=v)
+
+
+@pytest.fixture
+def keep_parameter(driver: Node, nodes) -> Iterator[Callable[[str], None]]:
+    """``keep_parameter(name)`` saves the node's value of ``name``; it is set back after the
+    test (the nodes serve the whole module)."""
+    saved: dict[str, ParameterValue] = {}
+
+    def keep(name: str) -> None:
+        saved.setdefault(name, _get(driver, name))
+
+    yield keep
+    for name, value in saved.items():
+        result = _set(driver, name, value)
+        assert result.successful, f"could not restore {name}: {result.reason}"
+
+
+def test_a_starved_repair_budget_makes_the_next_plan_time_out(driver, keep_parameter):
+    # A parameter change must reach the planner: with 1 ns for the search, the query only
+    # the search solves comes back TIMEOUT; with the budget back, it is solved again.
+    assert_search_solves_clutter(driver)
+    keep_parameter("repair_time_budget")
+    assert _set(driver, "repair_time_budget", _double(1e-9)).successful
+    answer = call(driver, clutter_request())
+    assert answer.error_code == R.TIMEOUT, (answer.error_code, answer.error_msg)
+    assert "within 1e-09 s" in answer.error_msg
+    assert len(answer.path.poses) == 0
+    assert _set(driver, "repair_time_budget", _double(1.0)).successful
+    assert_search_solves_clutter(driver)
+
+
+def test_repair_enabled_set_to_false_turns_the_guarantee_off(driver, keep_parameter):
+    # ros2 param set /planner_node repair_enabled false: the network alone answers, so the
+    # query only the search solves is NO_VALID_PATH (the request's allow_repair is true: it
+    # leaves the choice to the parameter); set back to true, the search solves it again.
+    keep_parameter("repair_enabled")
+    assert _set(driver, "repair_enabled", _bool(False)).successful
+    answer = call(driver, clutter_request())
+    assert answer.error_code == R.NO_VALID_PATH, (answer.error_code, answer.error_msg)
+    assert "repair off" in answer.error_msg
+    assert _set(driver, "repair_enabled", _bool(True)).successful
+    assert_search_solves_clutter(driver)
 
 
 def test_invalid_parameter_rejected_with_reason_valid_one_applied(driver, nodes):
