@@ -7,6 +7,9 @@ its string pulling (``grid_search.c``, used by :mod:`lstm_planner_core.grid_sear
 accelerators of Python code that
 stays in the project as the reference and the fallback: where no C compiler is found, or the
 build fails, everything runs in Python and numpy (slower, same contract).
+``LSTM_PLANNER_NATIVE=0`` (or ``off``) in the environment turns the kernels off the same way,
+for the whole process (read on the first use): to compare with the Python reference, or to
+rule the kernels out when a result looks wrong.
 
 The library is compiled with the system C compiler (``$CC`` if set, else ``cc``, ``gcc`` or
 ``clang``) into a per-user cache (``$LSTM_PLANNER_CACHE_DIR``, else
@@ -69,6 +72,11 @@ _API = {
     "lp_search_segment_blocked": (ctypes.c_int, [_P, ctypes.c_double, ctypes.c_double,
                                                  ctypes.c_double, ctypes.c_double]),
 }
+
+
+# The environment switch: one of OFF_VALUES turns the native kernels off (the Python runs).
+SWITCH_ENV = "LSTM_PLANNER_NATIVE"
+OFF_VALUES = ("0", "off", "false", "no")
 
 
 class NativeUnavailable(RuntimeError):
@@ -174,6 +182,10 @@ def library() -> ctypes.CDLL:
     """
     global _LIB, _LIB_ERROR
     with _LIB_LOCK:
+        switch = os.environ.get(SWITCH_ENV, "").strip().lower()
+        if _LIB is None and _LIB_ERROR is None and switch in OFF_VALUES:
+            _LIB_ERROR = f"turned off by {SWITCH_ENV}={switch}"
+            LOG.info("native kernels %s, using Python", _LIB_ERROR)
         if _LIB is None and _LIB_ERROR is None:
             try:
                 _LIB = _load()
