@@ -17,17 +17,17 @@ from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
-TEST_DIR = Path(__file__).resolve().parent
+# test/ is on sys.path (pytest imports this conftest with its directory prepended).
+from install_freshness import stale_files, stale_message
+from ros_domains import DomainLease, acquire_domain
 
-# The test tooling (ros_domains, install_freshness, ...) and the sources under test importable.
-for path in (str(TEST_DIR), *(str(ROOT / "src" / pkg)
-                              for pkg in ("lstm_planner_core", "lstm_planner_ros"))):
+ROOT = Path(__file__).resolve().parents[1]
+
+# Tests exercise the sources (node tests run install/, checked by ``fresh_install``).
+for pkg in ("lstm_planner_core", "lstm_planner_ros"):
+    path = str(ROOT / "src" / pkg)
     if path not in sys.path:
         sys.path.insert(0, path)
-
-from install_freshness import stale_files, stale_message  # noqa: E402
-from ros_domains import DomainLease, acquire_domain  # noqa: E402
 
 # Held until this process exits (the kernel drops the lock then, however it ends).
 SESSION_DOMAIN: DomainLease = acquire_domain()

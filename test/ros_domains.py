@@ -18,6 +18,7 @@ import fcntl
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Self
 
 FIRST_ID = 1
 LAST_ID = 101
@@ -53,7 +54,7 @@ class DomainLease:
             os.close(self._fd)
             self._fd = None
 
-    def __enter__(self) -> "DomainLease":
+    def __enter__(self) -> Self:
         return self
 
     def __exit__(self, *exc: object) -> None:

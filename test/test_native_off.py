@@ -48,9 +48,9 @@ def test_the_switch_turns_the_native_kernels_off():
 
 @pytest.mark.usefixtures("fresh_install")  # the node runs the installed core
 def test_planner_node_and_cli_pass_with_the_native_kernels_off():
-    res = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider",
+    res = subprocess.run([sys.executable, "-m", "pytest", "-q",
                           *SUBSET, *[arg for test in DIFFERS for arg in ("--deselect", test)]],
-                         cwd=ROOT, capture_output=True, text=True, timeout=600,
+                         cwd=ROOT, capture_output=True, text=True, timeout=280,
                          env=dict(os.environ, **OFF), check=False)
     tail = res.stdout[-4000:] + res.stderr[-2000:]
     assert res.returncode == 0, tail
