@@ -16,6 +16,8 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
+pytestmark = pytest.mark.usefixtures("fresh_install")  # the installed nodes run
+
 NODES = {
     "planner_node": ["--ros-args", "-p", f"model_path:={ROOT / 'models' / 'paper'}"],
     "dataset_builder_node": ["--ros-args", "-p", "data_root:=data"],
