@@ -101,7 +101,7 @@ def _ddp_worker(data_dir: str, out: str, epochs: int, repeat: int) -> None:
     from lstm_planner_core.dataset import load_dataset
     from lstm_planner_core.networks import CAE, CAEConfig
     from lstm_planner_core.training import LSTMTrainConfig
-    from lstm_planner_core.training_ddp import DDPContext, init_from_env, train_lstm_ddp
+    from lstm_planner_core.training.ddp import DDPContext, init_from_env, train_lstm_ddp
 
     class Timed(DDPContext):
         """Records when each step starts and its global batch size."""

@@ -19,7 +19,7 @@ from lstm_planner_core.dataset import DatasetConfig, build_dataset, load_dataset
 from lstm_planner_core.environments import Box, environment_from_obstacles
 from lstm_planner_core.expert import ExpertConfig, Teacher
 from lstm_planner_core.training import load_recipe, train_lstm
-from lstm_planner_core.training_ddp import DistributedError, init_from_env
+from lstm_planner_core.training.ddp import DistributedError, init_from_env
 
 ROOT = Path(__file__).resolve().parents[1]
 TEST = Path(__file__).resolve().parent

@@ -139,7 +139,7 @@ def run_lstm(args: argparse.Namespace) -> int:
     from lstm_planner_core.checkpoint import KIND_CAE, KIND_LSTM, read_checkpoint
     from lstm_planner_core.dataset import load_dataset, manifest_hash
     from lstm_planner_core.training import train_lstm
-    from lstm_planner_core.training_ddp import train_lstm_ddp, under_torchrun
+    from lstm_planner_core.training.ddp import train_lstm_ddp, under_torchrun
     if args.nproc < 1 or args.max_restarts < 0:
         raise UserError("--nproc must be >= 1 and --max-restarts >= 0")
     distributed = under_torchrun()

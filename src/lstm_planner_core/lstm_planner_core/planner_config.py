@@ -5,14 +5,12 @@ from __future__ import annotations
 
 import enum
 import math
-import re
 from dataclasses import dataclass, field
 
+from lstm_planner_core.devices import valid_device
 from lstm_planner_core.map_limits import MapLimits
 from lstm_planner_core.occupancy_map import BlockingConfig
 from lstm_planner_core.symmetric_recall import MAX_ATTEMPTS, check_attempts
-
-_DEVICE_PATTERN = re.compile(r"^(cpu|auto|cuda(:\d+)?)$")
 
 
 class PlannerConfigError(ValueError):
@@ -112,7 +110,7 @@ class PlannerConfig:
             raise PlannerConfigError(
                 f"network_length_slack must be finite and >= 0, got "
                 f"{self.network_length_slack!r}")
-        if not isinstance(self.device, str) or not _DEVICE_PATTERN.match(self.device):
+        if not valid_device(self.device):
             raise PlannerConfigError(
                 f"device must be 'cpu', 'auto', 'cuda' or 'cuda:N', got {self.device!r}")
         _positive_int("map_cache_size", self.map_cache_size)

@@ -10,9 +10,9 @@ from pathlib import Path
 from typing import Protocol, Sequence
 
 import numpy as np
-import torch
 
 from lstm_planner_core.checkpoint import CheckpointError, PathModel, load_model
+from lstm_planner_core.devices import device_name
 from lstm_planner_core.frames import NetworkFrame
 from lstm_planner_core.map_context import MapContext
 from lstm_planner_core.planner_config import PlannerConfig
@@ -88,7 +88,7 @@ class NetworkProposer:
         if not model_path.exists():
             raise ModelLoadError(f"model not found: {model_path} does not exist")
         try:
-            model = load_model(model_path, map_location=torch_device(config.device))
+            model = load_model(model_path, map_location=device_name(config.device))
         except (CheckpointError, OSError, RuntimeError, ValueError) as exc:
             # torch's messages run over many lines; the first one says what is wrong.
             reason = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
@@ -133,11 +133,3 @@ class NetworkProposer:
                              frame.world_to_net(goals_m), attempt)
         world = frame.net_to_world(batch.paths)      # one transform for the padded batch
         return [world[i, :n] for i, n in enumerate(batch.lengths.tolist())]
-
-
-def torch_device(device: str) -> str:
-    """The torch device string of a config device (``auto``: CUDA when available)."""
-    if device != "auto":
-        return device
-    return "cuda" if torch.cuda.is_available() else "cpu"
-
