@@ -16,10 +16,12 @@ from lstm_planner_core.checkpoint import (CheckpointError, cae_checkpoint_dict, 
                                           read_checkpoint, save_checkpoint)
 from lstm_planner_core.collision import segments_blocked
 from lstm_planner_core.dataset import DatasetConfig, build_dataset, manifest_hash
+from lstm_planner_core.devices import valid_device
 from lstm_planner_core.environments import (GOAL_REGION, START_REGION, Box,
                                             environment_from_obstacles, generate_environment)
 from lstm_planner_core.expert import ExpertConfig, Teacher
 from lstm_planner_core.networks import CAE, CAEConfig, ConfigError, PathLSTM
+from lstm_planner_core.planner_config import PlannerConfig, PlannerConfigError
 from lstm_planner_core.training import (CAETrainConfig, LSTMTrainConfig, _collision_term,
                                         clearance_field, load_recipe, lstm_loss, mirror_image,
                                         mirror_points, prepare_lstm_data, train_cae,
@@ -184,6 +186,21 @@ def test_a_recipe_extends_another_key_by_key(tmp_path):
     (tmp_path / "b.yaml").write_text("extends: a.yaml\n")
     with pytest.raises(ConfigError, match="circle"):
         load_recipe(tmp_path / "a.yaml")
+
+
+@pytest.mark.parametrize("name, usable", [
+    ("cpu", True), ("auto", True), ("cuda", True), ("cuda:0", True), ("cuda:12", True),
+    ("cuda:", False), ("gpu", False), ("CPU", False), ("cpu\n", False), ("cuda:-1", False),
+    ("cuda:\u00b2", False)])
+def test_training_and_the_planner_accept_the_same_device_names(name, usable):
+    assert valid_device(name) is usable
+    if usable:
+        assert LSTMTrainConfig(device=name).device == PlannerConfig(device=name).device == name
+        return
+    with pytest.raises(ConfigError, match="device"):
+        LSTMTrainConfig(device=name)
+    with pytest.raises(PlannerConfigError, match="device"):
+        PlannerConfig(device=name)
 
 
 def test_cli_train_cae(tmp_path, capsys):
