@@ -96,7 +96,7 @@ def lstm_loss(lstm: PathLSTM, data: LSTMData, idx: torch.Tensor, config: LSTMTra
     node_mse = (sq * mask).sum() / mask.sum().clamp_min(1)
     loss = node_mse
     parts = {"node_mse": float(node_mse.detach())}
-    if multi:
+    if scores is not None:  # a multi-hypothesis head (K > 1)
         # Relaxed winner-takes-all: the losers get a small share, so none is left untrained.
         all_sq = ((points - targets[:, :, None]) ** 2).sum(-1)                  # [B, S, K]
         loss = loss + _LOSER_SHARE * (all_sq.mean(-1) * mask).sum() / mask.sum().clamp_min(1)
