@@ -17,6 +17,8 @@ import re
 from dataclasses import dataclass
 from pathlib import Path
 
+from lstm_planner_core.validate import require_int
+
 from lstm_planner_ros.errors import LstmPlannerRosError
 
 # One path component of a dataset name.
@@ -132,9 +134,7 @@ class BuilderLimits:
 
     def __post_init__(self) -> None:
         for name in ("max_workers", "max_random_maps", "max_pairs_per_map"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-                raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
+            require_int(getattr(self, name), name, ValueError)
 
     def check_counts(self, num_random_maps: int, pairs_per_map: int) -> None:
         """Refuse a goal asking for more maps or pairs than allowed.

@@ -22,6 +22,7 @@ from lstm_planner_core.networks import CAEConfig, ConfigError, PathLSTMConfig, c
 from lstm_planner_core.occupancy_map import BlockingConfig
 from lstm_planner_core.recall import RecallConfig
 from lstm_planner_core.symmetry import AUGMENTATIONS, SYMMETRY, SquareSymmetry, augmentation
+from lstm_planner_core.validate import require_int
 
 
 @dataclass(frozen=True)
@@ -186,9 +187,7 @@ def resolve_device(name: str) -> torch.device:
 
 def _positive(cfg: Any, names: Sequence[str]) -> None:
     for name in names:
-        value = getattr(cfg, name)
-        if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-            raise ConfigError(f"{name} must be an integer >= 1, got {value!r}")
+        require_int(getattr(cfg, name), name, ConfigError)
 
 
 _NESTED = {"model": None, "environment": EnvironmentConfig, "blocking": BlockingConfig,
