@@ -24,9 +24,10 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "src" / "lstm_planner_core"))
 
 from lstm_planner_core.cli_maps import read_map_dir  # noqa: E402
-from lstm_planner_core.dataset import resample_path, sample_pairs  # noqa: E402
+from lstm_planner_core.dataset import resample_path  # noqa: E402
 from lstm_planner_core.expert import (ExpertConfig, ExpertPlanner, Teacher,  # noqa: E402
                                       default_clearance_m)
+from lstm_planner_core.queries import QueryRegion, sample_queries  # noqa: E402
 
 NODES = 32
 ROUTE_CHANGE_M = 0.1
@@ -47,7 +48,7 @@ def measure(teacher: Teacher, maps: list, queries: int, nudge_m: float) -> dict:
         occ = env.occupancy if hasattr(env, "occupancy") else env
         planner = ExpertPlanner(occ, config=config)
         rng = np.random.default_rng(1000 + m)
-        starts, goals = sample_pairs(occ, occ.blocked(), queries, "paper", rng)
+        starts, goals = sample_queries(occ, occ.blocked(), queries, QueryRegion.PAPER, rng)
         shifted_s = starts + rng.uniform(-nudge_m, nudge_m, starts.shape)
         shifted_g = goals + rng.uniform(-nudge_m, nudge_m, goals.shape)
         paths = [planner.plan(s, g, seed=1 + k).path_m for k, (s, g) in

@@ -20,7 +20,7 @@ def _imported_modules(path: Path) -> set[str]:
 
 
 def test_core_imports_nothing_of_ros():
-    files = sorted((ROOT / "src" / "lstm_planner_core" / "lstm_planner_core").glob("*.py"))
+    files = sorted((ROOT / "src" / "lstm_planner_core" / "lstm_planner_core").rglob("*.py"))
     assert files
     offenders = {f.name: sorted(_imported_modules(f) & set(ROS_MODULES)) for f in files}
     assert {k: v for k, v in offenders.items() if v} == {}
@@ -30,5 +30,5 @@ def test_dependencies_point_from_ros_to_core_only():
     # The ROS package depends on the core and the msgs, never the reverse.
     msgs_dir = ROOT / "src" / "lstm_planner_msgs"
     assert not list(msgs_dir.rglob("*.py"))
-    core_files = (ROOT / "src" / "lstm_planner_core" / "lstm_planner_core").glob("*.py")
+    core_files = (ROOT / "src" / "lstm_planner_core" / "lstm_planner_core").rglob("*.py")
     assert not any("lstm_planner_ros" in _imported_modules(f) for f in core_files)

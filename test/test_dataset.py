@@ -15,12 +15,12 @@ import pytest
 from lstm_planner_core.collision import path_is_free_m
 from lstm_planner_core.dataset import (MANIFEST_NAME, DatasetConfig, DatasetError,
                                        build_dataset, load_dataset, manifest_hash, mode_filter,
-                                       resample_keep_vertices, resample_path, sample_pairs,
-                                       shard_name)
+                                       resample_keep_vertices, resample_path, shard_name)
 from lstm_planner_core.environments import GOAL_REGION, START_REGION
 from lstm_planner_core.expert import ExpertConfig, Teacher
 from lstm_planner_core.map_io import load_map
 from lstm_planner_core.occupancy_map import OccupancyMap
+from lstm_planner_core.queries import QueryRegion, sample_queries
 
 ROOT = Path(__file__).resolve().parents[1]
 SMALL = DatasetConfig(pairs_per_map=24, workers=1, seed=3)
@@ -208,7 +208,8 @@ def test_paper_sampling_needs_a_map_covering_cs_and_cg(tmp_path):
 def test_mixed_sampling_draws_half_cs_to_cg_and_half_anywhere():
     occ = OccupancyMap(np.zeros((100, 100), dtype=np.int8), 0.02, (-1.0, -1.0))
     blocked = occ.blocked()
-    starts, goals = sample_pairs(occ, blocked, 41, "mixed", np.random.default_rng(0), 0.2)
+    starts, goals = sample_queries(occ, blocked, 41, QueryRegion.MIXED, np.random.default_rng(0),
+                                   min_distance_m=0.2)
     assert starts.shape == goals.shape == (41, 2)
     def inside(box, points):
         return ((points[:, 0] >= box.x_min) & (points[:, 0] <= box.x_max)

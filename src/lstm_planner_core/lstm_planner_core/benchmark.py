@@ -37,10 +37,10 @@ from typing import Any, Callable
 import numpy as np
 
 from lstm_planner_core.collision import path_is_free_m
-from lstm_planner_core.environments import GOAL_REGION, START_REGION, Box
 from lstm_planner_core.expert import ExpertConfig, ExpertPlanner, Teacher
 from lstm_planner_core.occupancy_map import OccupancyMap
 from lstm_planner_core.planner import LearnedPlanner
+from lstm_planner_core.queries import QueryDraw, QueryRegion, sample_queries
 
 NETWORK_ONLY = "learned (network only)"
 GUARANTEE = "learned (guarantee)"
@@ -55,6 +55,8 @@ _OMPL_STATUS = ("Unknown status", "Invalid start", "Invalid goal", "Unrecognized
                 "Infeasible")
 _EXACT, _TIMEOUT_STATUS, _UNKNOWN = 6, 4, 0
 _BATCH_REPEATS = 3
+# The benchmark's query regions; its queries are drawn start side first (QueryDraw.ENDS).
+_BENCHMARK_REGIONS = (QueryRegion.PAPER, QueryRegion.ANYWHERE)
 
 
 @dataclass(frozen=True)
@@ -63,7 +65,8 @@ class BenchmarkConfig:
 
     Attributes:
         queries_per_map: start/goal pairs per map.
-        pairs: ``cs_cg`` (the paper's start and goal regions) or ``free`` (anywhere free).
+        pairs: ``paper`` (the paper's start and goal regions Cs and Cg) or ``anywhere``
+            (anywhere free); the former names ``cs_cg`` and ``free`` are accepted as aliases.
         repeats: runs of one query (the first of the first map) for the spread figure.
         rrt_star_time_s: RRT*'s fixed wall time per query.
         expert_time_limit_s: wall-clock cap of the RRT and RRT-Connect queries.
@@ -71,7 +74,7 @@ class BenchmarkConfig:
     """
 
     queries_per_map: int = 50
-    pairs: str = "cs_cg"
+    pairs: str = "paper"
     repeats: int = 20
     rrt_star_time_s: float = 0.05
     expert_time_limit_s: float = 1.0
@@ -80,8 +83,10 @@ class BenchmarkConfig:
     def __post_init__(self) -> None:
         if self.queries_per_map < 1 or self.repeats < 1:
             raise ValueError("queries_per_map and repeats must be >= 1")
-        if self.pairs not in ("cs_cg", "free"):
-            raise ValueError(f"pairs must be 'cs_cg' or 'free', got {self.pairs!r}")
+        region = QueryRegion.parse(self.pairs)
+        if region not in _BENCHMARK_REGIONS:
+            raise ValueError(f"pairs must be 'paper' or 'anywhere', got {self.pairs!r}")
+        object.__setattr__(self, "pairs", region.value)
         for name in ("rrt_star_time_s", "expert_time_limit_s"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0.0):
@@ -151,30 +156,6 @@ class BenchmarkReport:
         }
 
 
-def sample_queries(occupancy: OccupancyMap, blocked: np.ndarray, n: int, pairs: str,
-                   rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
-    """``n`` start/goal pairs ``[n, 2]`` (m) on free cells: in Cs/Cg or anywhere free."""
-    x0, x1, y0, y1 = occupancy.extent_m
-    regions = ((START_REGION, GOAL_REGION) if pairs == "cs_cg"
-               else (Box(x0, y0, x1, y1), Box(x0, y0, x1, y1)))
-    out = []
-    for region in regions:
-        points = np.zeros((0, 2))
-        for _ in range(1000):
-            cand = region.sample(rng, 4 * n)
-            inside = occupancy.contains(cand)
-            cand = cand[inside]
-            cells = np.floor(occupancy.world_to_cell(cand)).astype(np.intp)
-            free = ~blocked[cells[:, 1], cells[:, 0]]
-            points = np.concatenate([points, cand[free]])[:n]
-            if len(points) == n:
-                break
-        if len(points) < n:
-            raise ValueError("could not sample enough free query points on the map")
-        out.append(points)
-    return out[0], out[1]
-
-
 def _length(path_m: np.ndarray) -> float:
     return float(np.linalg.norm(np.diff(path_m, axis=0), axis=1).sum()) if len(path_m) > 1 \
         else math.nan
@@ -206,7 +187,7 @@ def run_benchmark(planner: LearnedPlanner, maps: list[tuple[str, OccupancyMap]],
         shortest = ExpertPlanner(occ, blocking, ExpertConfig(
             teacher=Teacher.SHORTEST_CLEARANCE, clearance_m=0.0))
         starts, goals = sample_queries(occ, occ.blocked(blocking), config.queries_per_map,
-                                       config.pairs, rng)
+                                       config.pairs, rng, draw=QueryDraw.ENDS)
         ref = [shortest.plan(s, g, seed=0) for s, g in zip(starts, goals)]
         ref_len = [_length(r.path_m) if r.ok else math.nan for r in ref]
         planner.map_context(occ)  # per-map set-up is not part of any query's latency

@@ -36,8 +36,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         help="real-map benchmark: scenario queries per map at most")
     parser.add_argument("--ompl-queries", type=int, default=50, metavar="N",
                         help="real-map benchmark: how many of them OMPL also runs")
-    parser.add_argument("--pairs", choices=("cs_cg", "free"), default="cs_cg",
-                        help="queries from the paper's start/goal regions, or anywhere free")
+    parser.add_argument("--pairs", choices=("paper", "anywhere", "cs_cg", "free"),
+                        default="paper",
+                        help="queries from the paper's start/goal regions, or anywhere free "
+                             "(cs_cg and free: the former names of the two)")
     parser.add_argument("--repeats", type=int, default=20,
                         help="repeats of one query for the path-length spread")
     parser.add_argument("--rrt-star-time", type=float, default=0.05, metavar="S",

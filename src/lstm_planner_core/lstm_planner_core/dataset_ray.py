@@ -5,8 +5,8 @@ ray [--address ADDR]``) plans the maps as Ray tasks instead of the local process
 
 - one task per map (``plan_shard``): it generates or receives the map, samples the pairs and
   runs the expert planner, exactly as a pool worker does (the same function,
-  ``dataset._shard_arrays``), and returns the shard's arrays; it writes nothing, so a worker
-  needs no access to the output directory and a killed worker leaves nothing behind;
+  ``dataset.shards._shard_arrays``), and returns the shard's arrays; it writes nothing, so a
+  worker needs no access to the output directory and a killed worker leaves nothing behind;
 - the driver (the process that called ``build_dataset``) writes each shard once, atomically
   (temporary file, fsync, ``os.replace``), with reproducible bytes
   (:func:`lstm_planner_core.shard_io.npz_bytes`), and is the only writer of the manifest; a
@@ -37,7 +37,8 @@ from typing import TYPE_CHECKING, Any, Callable
 import numpy as np
 
 if TYPE_CHECKING:
-    from lstm_planner_core.dataset import _Build, _ShardTask
+    from lstm_planner_core.dataset.build import _Build
+    from lstm_planner_core.dataset.shards import _ShardTask
 
 BACKENDS = ("local", "ray")
 # How often the driver collects finished tasks and progress, and checks for a cancel (s).
@@ -89,8 +90,9 @@ class _ProgressBoard:
 
 
 def plan_shard(task: _ShardTask, board: Any) -> dict[str, np.ndarray] | None:
-    """Ray task: one map's shard arrays (``dataset._shard_arrays``), progress to ``board``."""
-    from lstm_planner_core.dataset import _shard_arrays
+    """Ray task: one map's shard arrays (``dataset.shards._shard_arrays``), progress to
+    ``board``."""
+    from lstm_planner_core.dataset.shards import _shard_arrays
 
     def report(index: int, pairs_done: int) -> None:
         board.report.remote(index, pairs_done)

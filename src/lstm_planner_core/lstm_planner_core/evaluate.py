@@ -26,11 +26,12 @@ from typing import Any, Sequence
 import numpy as np
 
 from lstm_planner_core.collision import segments_blocked
-from lstm_planner_core.environments import (GOAL_REGION, START_REGION, Box, Environment,
-                                            EnvironmentConfig, environment_from_obstacles,
-                                            generate_environment, perturb_environment)
+from lstm_planner_core.environments import (Box, Environment, EnvironmentConfig,
+                                            environment_from_obstacles, generate_environment,
+                                            perturb_environment)
 from lstm_planner_core.occupancy_map import BlockingConfig, OccupancyMap
 from lstm_planner_core.plotting import draw_occupancy, pyplot, save_figure
+from lstm_planner_core.queries import QueryDraw, QueryPairs, QueryRegion, sample_queries
 from lstm_planner_core.recall import BatchRecallResult, MapContext, Recaller
 from lstm_planner_core.symmetric_recall import SymmetricContexts, recall_until_free
 
@@ -153,21 +154,21 @@ def evaluate_queries(recaller: Recaller, occupancy: OccupancyMap, starts_m: np.n
     return MapRun(evaluation=ev, paths=world_res, success=ok)
 
 
-def random_queries(n: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
-    """``n`` seeded Cs -> Cg query pairs: starts and goals float64 ``[n, 2]`` (metres)."""
-    rng = np.random.default_rng(seed)
-    return START_REGION.sample(rng, n), GOAL_REGION.sample(rng, n)
+def random_queries(n: int, seed: int) -> QueryPairs:
+    """``n`` seeded Cs -> Cg query pairs (Table 3's, blocked points kept): starts and goals
+    float64 ``[n, 2]`` (metres)."""
+    return sample_queries(None, None, n, QueryRegion.PAPER, np.random.default_rng(seed),
+                          draw=QueryDraw.UNCHECKED)
 
 
 def anywhere_queries(occupancy: OccupancyMap, n: int, seed: int,
                      blocking: BlockingConfig = BlockingConfig(),
-                     min_distance_m: float = 0.2) -> tuple[np.ndarray, np.ndarray]:
+                     min_distance_m: float = 0.2) -> QueryPairs:
     """``n`` seeded pairs of free points anywhere in the map, at least ``min_distance_m``
     apart (the dataset's ``anywhere`` sampling): float64 ``[n, 2]`` each (metres)."""
-    from lstm_planner_core.dataset import sample_pairs
-    rng = np.random.default_rng(seed)
-    return sample_pairs(occupancy, occupancy.blocked(blocking), n, "anywhere", rng,
-                        min_distance_m)
+    return sample_queries(occupancy, occupancy.blocked(blocking), n, QueryRegion.ANYWHERE,
+                          np.random.default_rng(seed), draw=QueryDraw.PAIRS,
+                          min_distance_m=min_distance_m)
 
 
 @dataclass(frozen=True)
@@ -276,23 +277,27 @@ def unseen_environments(maps: int = 20, seed: int = 0,
 
 def unseen(recaller: Recaller, maps: int = 20, pairs: int = 1000, seed: int = 0,
            config: EnvironmentConfig = EnvironmentConfig(),
-           blocking: BlockingConfig = BlockingConfig(), sampling: str = "paper",
+           blocking: BlockingConfig = BlockingConfig(), sampling: QueryRegion | str = "paper",
            min_distance_m: float = 0.2, attempts: int = 1) -> list[MapRun]:
     """Fig. 7: the same protocol as Table 3 on new random maps (seeds never trained on).
 
     Args:
         sampling: ``paper`` (Cs -> Cg, Table 3's queries) or ``anywhere`` (free start and goal
-            anywhere, at least ``min_distance_m`` apart).
+            anywhere, at least ``min_distance_m`` apart); ``cs_cg`` and ``free`` are aliases.
 
     Raises:
         ValueError: unknown sampling.
     """
     envs = unseen_environments(maps, seed, config)
     names = [f"unseen{e.seed}" for e in envs]
-    if sampling == "paper":
+    try:
+        region: QueryRegion | None = QueryRegion.parse(sampling)
+    except ValueError:
+        region = None
+    if region is QueryRegion.PAPER:
         return table3(recaller, [e.occupancy for e in envs], pairs, seed + 1, blocking,
                       names=names, attempts=attempts)
-    if sampling != "anywhere":
+    if region is not QueryRegion.ANYWHERE:
         raise ValueError(f"sampling must be paper or anywhere, got {sampling!r}")
     runs = []
     for i, (env, name) in enumerate(zip(envs, names)):
