@@ -39,6 +39,7 @@ import numpy as np
 from lstm_planner_core.collision import path_is_free_m
 from lstm_planner_core.expert import ExpertConfig, ExpertPlanner, Teacher
 from lstm_planner_core.occupancy_map import OccupancyMap
+from lstm_planner_core.paths import length_m
 from lstm_planner_core.planner import LearnedPlanner
 from lstm_planner_core.queries import QueryDraw, QueryRegion, sample_queries
 
@@ -157,8 +158,7 @@ class BenchmarkReport:
 
 
 def _length(path_m: np.ndarray) -> float:
-    return float(np.linalg.norm(np.diff(path_m, axis=0), axis=1).sum()) if len(path_m) > 1 \
-        else math.nan
+    return length_m(path_m) if len(path_m) > 1 else math.nan
 
 
 def run_benchmark(planner: LearnedPlanner, maps: list[tuple[str, OccupancyMap]],

@@ -33,6 +33,7 @@ from lstm_planner_core.collision import polyline_blocked
 from lstm_planner_core.expert import ExpertConfig, ExpertPlanner, Teacher
 from lstm_planner_core.movingai import Queries
 from lstm_planner_core.occupancy_map import OccupancyMap
+from lstm_planner_core.paths import length_m
 from lstm_planner_core.planner import LearnedPlanner
 from lstm_planner_core.plotting import pyplot, save_figure
 
@@ -110,10 +111,6 @@ def _astar() -> Callable[[np.ndarray, tuple[int, int], tuple[int, int]], object]
     return lambda w, s, g: pyastar2d.astar_path(w, s, g, allow_diagonal=True)
 
 
-def _length(path: np.ndarray) -> float:
-    return float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum())
-
-
 def benchmark_map(planner: LearnedPlanner, name: str, occ: OccupancyMap, queries: Queries,
                   config: MapBenchmarkConfig = MapBenchmarkConfig()) -> tuple[MapRow, list]:
     """Run every method on one map; returns its row and a few planned paths (for the PNG)."""
@@ -166,7 +163,7 @@ def benchmark_map(planner: LearnedPlanner, name: str, occ: OccupancyMap, queries
         if r.source is not None:
             sources[r.source.value] = sources.get(r.source.value, 0) + 1
         if opt > 0:
-            ratios.append(_length(r.path_m) / opt)
+            ratios.append(length_m(r.path_m) / opt)
     rat = np.array(ratios) if ratios else np.array([math.nan])
     ms = np.array(times) * 1e3
     row = MapRow(

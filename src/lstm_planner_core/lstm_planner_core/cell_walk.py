@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import ctypes
 import math
-from typing import Any
+from typing import Any, Sequence
 
 import numpy as np
 from scipy import ndimage
@@ -177,6 +177,29 @@ class CellWalkChecker:
                 t_y += t_dy
             if cell[(iy + 1) * stride + ix + 1]:
                 return True
+
+
+def pull_indices(checker: CellWalkChecker, points_cell: Sequence[Sequence[float]]) -> list[int]:
+    """Indices of the vertices greedy string pulling keeps of a free polyline (cell coords):
+    from each kept vertex, go on while the next vertex is still in straight view.
+
+    The checker is conservative, so every kept segment is free by the exact check; the
+    polyline's own segments are taken as they are (they are free by construction). The first
+    and last vertex are always kept; an empty polyline keeps nothing.
+    """
+    if not len(points_cell):
+        return []
+    keep = [0]
+    i = 0
+    last = len(points_cell) - 1
+    while i < last:
+        j = i + 1
+        x0, y0 = points_cell[i]
+        while j < last and not checker.segment_blocked(x0, y0, *points_cell[j + 1]):
+            j += 1
+        keep.append(j)
+        i = j
+    return keep
 
 
 class _NativeGrid:

@@ -30,6 +30,7 @@ from lstm_planner_core.environments import (Box, Environment, EnvironmentConfig,
                                             environment_from_obstacles, generate_environment,
                                             perturb_environment)
 from lstm_planner_core.occupancy_map import BlockingConfig, OccupancyMap
+from lstm_planner_core.paths import length_m
 from lstm_planner_core.plotting import draw_occupancy, pyplot, save_figure
 from lstm_planner_core.queries import QueryDraw, QueryPairs, QueryRegion, sample_queries
 from lstm_planner_core.recall import BatchRecallResult, MapContext, Recaller
@@ -374,7 +375,7 @@ def compare_lengths(recaller: Recaller, samples: Sequence[Any], max_queries: int
                 res = planner.plan(expert[q, 0], expert[q, -1], seed=q)
                 path = np.asarray(getattr(res, "path_m", np.zeros((0, 2))))
                 if path.shape[0] >= 2:
-                    short = float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum())
+                    short = length_m(path)
                     ratios_short.append(lens[q] / short)
                     n_short += 1
     ok_all = np.concatenate(oks) if oks else np.zeros(0, bool)

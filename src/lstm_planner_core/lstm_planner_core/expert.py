@@ -52,7 +52,7 @@ import ompl.util as ou
 from scipy import ndimage, sparse
 from scipy.sparse import csgraph
 
-from lstm_planner_core.cell_walk import CellWalkChecker
+from lstm_planner_core.cell_walk import CellWalkChecker, pull_indices
 from lstm_planner_core.collision import points_blocked, polyline_blocked
 from lstm_planner_core.occupancy_map import BlockingConfig, OccupancyMap
 
@@ -502,12 +502,13 @@ class ExpertPlanner:
                 stop += 1
             run_cells = cell_list[start:stop + 2]
             if not in_zone[start]:
-                run = _pull_run(self._margin.checker, run_cells)
+                run = pull_indices(self._margin.checker, run_cells)
             elif self.config.narrow_clearance:
                 k = float(_NARROW_SCALE)
-                run = _pull_run(self._narrow_checker(), [(x * k, y * k) for x, y in run_cells])
+                run = pull_indices(self._narrow_checker(),
+                                   [(x * k, y * k) for x, y in run_cells])
             else:
-                run = _pull_run(self._true.checker, run_cells)
+                run = pull_indices(self._true.checker, run_cells)
             out.append(points_m[start:stop + 2][run[1:]])
             start = stop + 1
         return np.concatenate(out, axis=0)
@@ -515,26 +516,6 @@ class ExpertPlanner:
 
 _NARROW_SCALE = 4
 """Fine cells per cell of the ``narrow_clearance`` checker (it keeps 1 / 4 cell off)."""
-
-
-def _pull_run(checker: CellWalkChecker, cells: list[tuple[float, float]]) -> list[int]:
-    """Indices of the vertices greedy string pulling keeps of a free polyline (cell coords):
-    from each kept vertex, go on while the next vertex is still in straight view.
-
-    The checker is conservative, so every kept segment is free by the exact check; the
-    polyline's own segments are taken as they are (they are free by construction).
-    """
-    keep = [0]
-    i = 0
-    last = len(cells) - 1
-    while i < last:
-        j = i + 1
-        x0, y0 = cells[i]
-        while j < last and not checker.segment_blocked(x0, y0, *cells[j + 1]):
-            j += 1
-        keep.append(j)
-        i = j
-    return keep
 
 
 def _pin_endpoints(points_m: np.ndarray, start: np.ndarray, goal: np.ndarray) -> np.ndarray:

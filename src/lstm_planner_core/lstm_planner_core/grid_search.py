@@ -36,7 +36,7 @@ import numpy as np
 from scipy import ndimage
 
 from lstm_planner_core import native
-from lstm_planner_core.cell_walk import CellWalkChecker
+from lstm_planner_core.cell_walk import CellWalkChecker, pull_indices
 
 _SQRT2 = float(np.float32(math.sqrt(2.0)))
 # lp_search_* return codes.
@@ -255,18 +255,7 @@ class _PythonSearch:
         return self._walk.segment_blocked(x0, y0, x1, y1)
 
     def pull(self, pts: np.ndarray) -> np.ndarray:
-        p = pts.tolist()
-        n = len(p)
-        if n == 0:
-            return np.zeros(0, dtype=np.int64)
-        keep, i = [0], 0
-        while i < n - 1:
-            j = i + 1
-            while j + 1 < n and not self.segment_blocked(*p[i], *p[j + 1]):
-                j += 1
-            keep.append(j)
-            i = j
-        return np.array(keep, dtype=np.int64)
+        return np.array(pull_indices(self._walk, pts.tolist()), dtype=np.int64)
 
     def _astar(self, sc: int, sr: int, gc: int, gr: int,
                time_limit_s: float) -> tuple[list[int] | None, int, bool]:

@@ -28,6 +28,7 @@ import numpy as np
 
 from lstm_planner_core.grid_search import SearchStatus
 from lstm_planner_core.map_context import MapContext
+from lstm_planner_core.paths import length_m
 
 PROBES = 8
 RECALL_STEP_COST = 100.0
@@ -64,11 +65,6 @@ class NetworkPolicy:
     near_optimal_rate: float = math.nan
     certified_rate: float = math.nan
     cost_ratio: float = math.nan
-
-
-def length_m(path_m: np.ndarray) -> float:
-    """Length (metres) of a polyline ``[T, 2]``."""
-    return float(np.linalg.norm(np.diff(path_m, axis=0), axis=1).sum())
 
 
 def probe_queries(context: MapContext, n: int) -> tuple[np.ndarray, np.ndarray]:

@@ -50,8 +50,9 @@ import numpy as np
 from lstm_planner_core.grid_search import SearchResult, SearchStatus
 from lstm_planner_core.map_context import MapCache, MapContext, map_digest
 from lstm_planner_core.map_limits import MapLimitError
-from lstm_planner_core.network_policy import NetworkPolicy, decide, length_m
+from lstm_planner_core.network_policy import NetworkPolicy, decide
 from lstm_planner_core.occupancy_map import OccupancyMap
+from lstm_planner_core.paths import length_m
 from lstm_planner_core.planner_config import NetworkMode, PlannerConfig, PlannerConfigError
 from lstm_planner_core.planner_types import PathSource, PlanResult, PlanStatus
 from lstm_planner_core.proposer import ModelLoadError, NetworkProposer, PathProposer
