@@ -13,7 +13,7 @@ import os
 import re
 import threading
 from pathlib import Path
-from typing import Any, Callable
+from typing import IO, Any, Callable
 
 from lstm_planner_core.dataset.config import FORMAT_VERSION, MANIFEST_NAME, DatasetError
 
@@ -34,7 +34,8 @@ def _write_atomic(path: Path, write: Callable[[Any], None], binary: bool) -> Non
     """Write a file through a temporary sibling, fsync, then os.replace (atomic on POSIX)."""
     tmp = path.with_name(f".{path.name}{_TMP_MARKER}{os.getpid()}-{threading.get_ident()}")
     try:
-        with open(tmp, "wb" if binary else "w", **({} if binary else {"encoding": "utf-8"})) as f:
+        handle: IO[Any] = open(tmp, "wb") if binary else open(tmp, "w", encoding="utf-8")
+        with handle as f:
             write(f)
             f.flush()
             os.fsync(f.fileno())

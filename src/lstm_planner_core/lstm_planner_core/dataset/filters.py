@@ -103,5 +103,5 @@ def _free_rows(occupancy: OccupancyMap, blocked: np.ndarray, paths: np.ndarray) 
         return np.ones(n, dtype=bool)
     cells = occupancy.world_to_cell(paths.astype(np.float64))
     hit = segments_blocked(blocked, cells[:, :-1].reshape(-1, 2), cells[:, 1:].reshape(-1, 2))
-    return ~hit.reshape(n, t - 1).any(axis=1)
+    return np.asarray(~hit.reshape(n, t - 1).any(axis=1))
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
+from typing import cast
 
 import numpy as np
 
@@ -52,8 +53,8 @@ def _load_shard(path: Path, config_hash: str) -> MapSamples:
             paths = data["paths"].astype(np.float32)
             if paths.ndim != 3 or paths.shape[2] != 2:
                 raise DatasetError(f"shard {path}: paths must be [N, T, 2], got {paths.shape}")
-            occ = OccupancyMap(data["grid"], float(data["resolution_m"]),
-                               tuple(float(v) for v in data["origin_xy_m"]))
+            origin = cast("tuple[float, float]", tuple(float(v) for v in data["origin_xy_m"]))
+            occ = OccupancyMap(data["grid"], float(data["resolution_m"]), origin)
             groups = (tuple(int(g) for g in data["obstacle_groups"])
                       if "obstacle_groups" in data.files else ())
             return MapSamples(occ, data["obstacles"].astype(np.float64),

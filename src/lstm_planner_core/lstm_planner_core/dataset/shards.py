@@ -12,7 +12,7 @@ import hashlib
 import json
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable, Sequence
+from typing import Any, Callable, Sequence
 
 import numpy as np
 
@@ -178,8 +178,8 @@ def _tasks(output_dir: Path, config: DatasetConfig, num_random_maps: int,
                 ).hexdigest())
         source = {"kind": "given", "count": len(maps),
                   "maps_sha256": hashlib.sha256("".join(digests).encode()).hexdigest()}
-    fingerprint = {"format_version": FORMAT_VERSION, "config": config.to_json(),
-                   "source": source}
+    fingerprint: dict[str, Any] = {"format_version": FORMAT_VERSION,
+                                   "config": config.to_json(), "source": source}
     fingerprint["config"].pop("workers")  # does not change the data
     # The generator's own fingerprint: the paper generator hashes as before its variety options.
     fingerprint["config"]["environment"] = config.environment.fingerprint()
