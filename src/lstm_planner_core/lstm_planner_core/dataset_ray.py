@@ -5,8 +5,8 @@ ray [--address ADDR]``) plans the maps as Ray tasks instead of the local process
 
 - one task per map (``plan_shard``): it generates or receives the map, samples the pairs and
   runs the expert planner, exactly as a pool worker does (the same function,
-  ``dataset._shard_arrays``), and returns the shard's arrays; it writes nothing, so a worker
-  needs no access to the output directory and a killed worker leaves nothing behind;
+  ``dataset.shards._shard_arrays``), and returns the shard's arrays; it writes nothing, so a
+  worker needs no access to the output directory and a killed worker leaves nothing behind;
 - the driver (the process that called ``build_dataset``) writes each shard once, atomically
   (temporary file, fsync, ``os.replace``), with reproducible bytes
   (:func:`lstm_planner_core.shard_io.npz_bytes`), and is the only writer of the manifest; a
@@ -38,7 +38,8 @@ from typing import TYPE_CHECKING, Any, Callable
 import numpy as np
 
 if TYPE_CHECKING:
-    from lstm_planner_core.dataset import _Build, _ShardTask
+    from lstm_planner_core.dataset.build import _Build
+    from lstm_planner_core.dataset.shards import _ShardTask
 
 BACKENDS = ("local", "ray")
 # How often the driver collects finished tasks and progress, and checks for a cancel (s).
@@ -92,10 +93,10 @@ class _ProgressBoard:
 
 
 def plan_shard(task: _ShardTask, board: Any) -> dict[str, np.ndarray] | None:
-    """Ray task: one map's shard arrays (``dataset._shard_arrays``), progress to ``board`` at
-    most every :data:`REPORT_PERIOD_S` (each report is a remote call: on short paths a report
-    every few pairs would cost the cores the workers plan on)."""
-    from lstm_planner_core.dataset import _shard_arrays
+    """Ray task: one map's shard arrays (``dataset.shards._shard_arrays``), progress to
+    ``board`` at most every :data:`REPORT_PERIOD_S` (each report is a remote call: on short
+    paths a report every few pairs would cost the cores the workers plan on)."""
+    from lstm_planner_core.dataset.shards import _shard_arrays
     last = [-REPORT_PERIOD_S]
 
     def report(index: int, pairs_done: int) -> None:
