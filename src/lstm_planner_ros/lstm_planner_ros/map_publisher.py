@@ -60,18 +60,20 @@ def _run(node: Node, args: argparse.Namespace) -> int:
     except MapError as exc:
         print(f"map_publisher: {exc}", file=sys.stderr)
         return 1
-    publisher = node.create_publisher(OccupancyGrid, "map", MAP_QOS)
-    publisher.publish(conv.occupancy_map_to_msg(occupancy, node.get_clock().now().to_msg()))
-    node.get_logger().info(
-        f"published {occupancy.width_cells}x{occupancy.height_cells} map "
-        f"({occupancy.resolution_m:g} m/cell, frame '{occupancy.frame_id}') latched on "
-        f"'{publisher.topic_name}'")
     deadline = time.monotonic() + args.duration if args.duration > 0 else None
+    # Ctrl-C is how this command normally ends, also just after the map went out (a test or a
+    # user stopping it as soon as the log line appears).
     try:
+        publisher = node.create_publisher(OccupancyGrid, "map", MAP_QOS)
+        publisher.publish(conv.occupancy_map_to_msg(occupancy, node.get_clock().now().to_msg()))
+        node.get_logger().info(
+            f"published {occupancy.width_cells}x{occupancy.height_cells} map "
+            f"({occupancy.resolution_m:g} m/cell, frame '{occupancy.frame_id}') latched on "
+            f"'{publisher.topic_name}'")
         while rclpy.ok() and (deadline is None or time.monotonic() < deadline):
             rclpy.spin_once(node, timeout_sec=0.2)
     except (KeyboardInterrupt, ExternalShutdownException):
-        pass  # Ctrl-C is how this command normally ends
+        pass
     return 0
 
 
