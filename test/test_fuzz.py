@@ -32,6 +32,7 @@ from lstm_planner_core.planner_types import PlanStatus
 from lstm_planner_msgs.srv import PlanPath
 from nav_msgs.msg import OccupancyGrid
 from PIL import Image
+from reference_check import reference_path_free
 
 from lstm_planner_ros import conversions as conv
 from lstm_planner_ros.harness import write_tiny_model
@@ -274,6 +275,7 @@ def _planning_test(cases: int):
         assert math.isfinite(result.planning_time_s)
         if result.ok:
             assert path_is_free_m(occupancy, result.path_m, BlockingConfig())
+            assert reference_path_free(occupancy, result.path_m, BlockingConfig())
     run()
 
 

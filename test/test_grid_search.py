@@ -17,6 +17,7 @@ from lstm_planner_core.movingai import read_map, read_scenario
 from lstm_planner_core.occupancy_map import OccupancyMap
 from lstm_planner_core.planner import LearnedPlanner, PlannerConfig
 from lstm_planner_core.planner_types import PathSource, PlanStatus
+from reference_check import ReferenceGrid
 
 BENCHMARKS = Path(__file__).resolve().parents[2] / "shared" / "benchmarks" / "movingai"
 SQRT2 = math.sqrt(2.0)
@@ -68,6 +69,7 @@ def test_exact_answers_on_tiny_grids(use_native: bool, method: SearchMethod) -> 
     found = solve(wall, centre(0, 2), centre(4, 2))
     assert found.status == SearchStatus.FOUND
     assert not polyline_blocked(wall, found.path_cell).any()
+    assert ReferenceGrid(wall).path_free(found.path_cell)
     assert length(found.path_cell) <= 2 * SQRT2 + 4 + 1e-9    # the 8-connected optimum
     # Over or under the wall (both shortest): centre -> next to the wall's end, pulled tight.
     assert length(found.path_cell) == pytest.approx(2 * math.sqrt(5.0) + 2)
@@ -100,6 +102,7 @@ def test_a_diagonal_past_a_blocked_corner_is_never_taken() -> None:
     found = GridSearch(mask).plan(centre(1, 2), centre(2, 1), 1.0)
     assert found.status == SearchStatus.FOUND
     assert not polyline_blocked(mask, found.path_cell).any()
+    assert ReferenceGrid(mask).path_free(found.path_cell)
     assert length(found.path_cell) > SQRT2 + 1e-6
 
 
@@ -143,6 +146,7 @@ def test_jump_points_give_the_same_lengths_as_astar_and_python() -> None:
                 assert costs[0] == pytest.approx(costs[1], abs=1e-6)
                 for r in results:
                     assert not polyline_blocked(mask, r.path_cell).any()
+                    assert ReferenceGrid(mask).path_free(r.path_cell)
                     assert np.array_equal(r.path_cell[0], a) and np.array_equal(r.path_cell[-1], b)
                     assert length(r.path_cell) <= costs[1] + 1e-6
             else:
@@ -216,6 +220,7 @@ def test_queries_that_got_no_valid_path_are_answered(name: str, start, goal) -> 
     assert result.status == PlanStatus.SUCCESS, result.message
     assert result.source in (PathSource.SEARCH, PathSource.DIRECT)
     assert not polyline_blocked(occ.blocked(), occ.world_to_cell(result.path_m)).any()
+    assert ReferenceGrid.of_map(occ).path_free(result.path_m)
     again = planner.plan(occ, start, goal)
     assert np.array_equal(again.path_m, result.path_m)
 
@@ -238,6 +243,7 @@ def test_planner_on_a_map_with_origin_and_resolution() -> None:
     result = planner.plan(occ, (-2.5, 3.0), (2.5, 3.0))
     assert result.ok and result.source == PathSource.SEARCH
     assert not polyline_blocked(occ.blocked(), occ.world_to_cell(result.path_m)).any()
+    assert ReferenceGrid.of_map(occ).path_free(result.path_m)
     assert np.array_equal(result.path_m[0], (-2.5, 3.0))
     assert isinstance(planner, LearnedPlanner)
 
@@ -278,6 +284,7 @@ def test_planner_properties_on_random_maps_and_points(mode: str) -> None:
                       else planner.plan_batch(occ, pts[:1], pts[1:])[0])
             if result.ok:
                 assert not polyline_blocked(blocked, occ.world_to_cell(result.path_m)).any()
+                assert ReferenceGrid.of_map(occ).path_free(result.path_m)
                 assert np.array_equal(result.path_m[0], pts[0])
                 assert np.array_equal(result.path_m[-1], pts[1])
             elif result.status == PlanStatus.NO_VALID_PATH:

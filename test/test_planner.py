@@ -19,6 +19,7 @@ from lstm_planner_core.occupancy_map import BlockingConfig, OccupancyMap
 from lstm_planner_core.planner import (LearnedPlanner, MapContext, ModelLoadError,
                                        PlannerConfig, PlannerConfigError)
 from lstm_planner_core.planner_types import PathSource, PlanResult, PlanStatus
+from reference_check import ReferenceGrid, reference_path_free
 
 RES = 0.02
 ORIGIN = (-1.0, -1.0)
@@ -125,6 +126,7 @@ def assert_valid(result: PlanResult, occ: OccupancyMap, start: np.ndarray,
     assert result.path_m.shape[0] >= 2 and result.path_m.shape[1] == 2
     assert np.array_equal(result.path_m[0], start) and np.array_equal(result.path_m[-1], goal)
     assert path_is_free_m(occ, result.path_m, blocking)
+    assert reference_path_free(occ, result.path_m, blocking)      # exact, written apart
     assert result.planning_time_s > 0.0 and result.message == ""
 
 
@@ -442,6 +444,7 @@ def test_real_network_end_to_end(tiny_model_dir: Path) -> None:
     assert raw.path_m.shape[0] >= 2
     assert np.array_equal(raw.path_m[0], START) and np.array_equal(raw.path_m[-1], GOAL)
     assert (raw.status == PlanStatus.SUCCESS) == path_is_free_m(occ, raw.path_m)
+    assert (raw.status == PlanStatus.SUCCESS) == reference_path_free(occ, raw.path_m)
     # The CAE code is computed once per map and kept in its context.
     assert "recall_contexts" in planner.map_context(occ).extras
 
@@ -454,6 +457,7 @@ def test_two_tier_checks_give_the_exact_verdict() -> None:
     grid = np.where(rng.random((40, 50)) < 0.08, 100, 0).astype(np.int8)
     occ = OccupancyMap(grid, 0.05, (-1.3, 0.7))
     ctx = LearnedPlanner(StraightLine(), FAST).map_context(occ)
+    ref = ReferenceGrid.of_map(occ)
     for trial in range(400):
         n = int(rng.integers(2, 8))
         cells = rng.uniform(-0.5, 50.5, size=(n, 2))
@@ -462,10 +466,15 @@ def test_two_tier_checks_give_the_exact_verdict() -> None:
         path_m = occ.cell_to_world(cells)
         exact = polyline_blocked(occ.blocked(), occ.world_to_cell(path_m))
         assert np.array_equal(ctx.segments_blocked(path_m), exact)
+        # The reference may only be laxer where the world transform rounds a grid line.
+        assert not (ref.segments_blocked(path_m[:-1].tolist(), path_m[1:].tolist())
+                    & ~exact).any()
         assert np.array_equal(ctx.points_blocked(path_m),
                               points_blocked(occ.blocked(), occ.world_to_cell(path_m)))
-        short = ctx.pull(path_m) if not exact.any() else path_m
-        assert not polyline_blocked(occ.blocked(), occ.world_to_cell(short)).any() or exact.any()
+        if not exact.any():
+            short = ctx.pull(path_m)
+            assert not polyline_blocked(occ.blocked(), occ.world_to_cell(short)).any()
+            assert ref.path_free(short)
 
 
 def test_the_network_path_ends_at_the_goal_without_a_step_back() -> None:
@@ -556,3 +565,30 @@ def test_the_final_check_rejects_what_an_earlier_stage_got_wrong(monkeypatch) ->
     for result in [planner.plan(occ, START, GOAL),
                    *planner.plan_batch(occ, np.array([START, START]), np.array([GOAL, GOAL]))]:
         assert result.status == PlanStatus.NO_VALID_PATH and "final" in result.message
+
+
+def test_the_policy_probe_is_drawn_from_the_map_it_decides_for() -> None:
+    """The planner's one seeded draw: the policy's probe queries, seeded by the map's content
+    digest (per map, not per query: every query on a map shares its policy). The same content
+    gives the same probe in a fresh planner; another map gets its own; each probe query is one
+    that reaches the network (its straight line blocked, both ends in the largest region)."""
+    from lstm_planner_core.network_policy import PROBES, probe_queries
+    grid = np.array(wall_map().grid)
+    grid[10:20, 70:80] = 100                      # a block the wall map lacks
+    other = OccupancyMap(grid, RES, ORIGIN)
+    probes = []
+    for occ in (wall_map(), wall_map(), other):
+        ctx = LearnedPlanner(StraightLine(), FAST).map_context(occ)
+        starts, goals = probe_queries(ctx, PROBES)
+        assert starts.shape == goals.shape == (PROBES, 2)
+        labels = ctx.search.labels
+        largest = np.argmax(np.bincount(labels.ravel())[1:]) + 1
+        for s, g in zip(starts, goals):
+            assert ctx.segments_blocked(np.stack([s, g])).tolist() == [True]
+            assert not ReferenceGrid.of_map(occ).path_free(np.stack([s, g]))
+            for p in (s, g):
+                col, row = np.floor(occ.world_to_cell(p)).astype(int)
+                assert labels[row, col] == largest
+        probes.append(np.concatenate([starts, goals]))
+    assert np.array_equal(probes[0], probes[1])
+    assert not np.array_equal(probes[0], probes[2])

@@ -15,6 +15,7 @@ from lstm_planner_core.evaluate import evaluate_queries, random_queries
 from lstm_planner_core.map_io import load_map
 from lstm_planner_core.planner import LearnedPlanner, PlannerConfig
 from lstm_planner_core.recall import Recaller, model_recall_config
+from reference_check import ReferenceGrid
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER_MAPS = sorted((ROOT / "models" / "paper" / "maps").glob("map_*.yaml"))
@@ -89,6 +90,8 @@ def test_planner_outputs_are_recorded_and_reproducible_bit_for_bit() -> None:
             occ = load_map(path)
             starts, goals = paper_queries(k, 50)
             batch = planner.plan_batch(occ, starts, goals)
+            ref = ReferenceGrid.of_map(occ)
+            assert all(ref.path_free(r.path_m) for r in batch if r.ok)
             singles = [planner.plan(occ, s, g) for s, g in zip(starts[:10], goals[:10])]
             assert digest(batch[:10]) == digest(singles)
             results += batch
