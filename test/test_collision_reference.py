@@ -98,8 +98,11 @@ def _transform(case: Case, k: int, reverse: bool) -> Case:
 
 CASES = [_transform(c, k, rev) for c in BASE for k in range(8) for rev in (False, True)]
 IDS = [c.name for c in CASES]
-# The same cells in a world frame whose transform is exact in binary (corners stay corners).
-FRAMES = [(1.0, (0.0, 0.0)), (0.25, (-2.0, 1.5))]
+# The same cells in world frames: one whose transform is exact in binary (corners stay
+# corners), one where it rounds (a corner lands within ~1e-15 cells of its grid lines, which the
+# product's tolerance must still count as touching).
+FRAMES = [(1.0, (0.0, 0.0)), (0.25, (-2.0, 1.5)), (0.05, (-1.3, 0.7))]
+FRAME_IDS = ["cells", "world", "rounded"]
 
 
 def _occupancy(case: Case, frame: tuple[float, tuple[float, float]]) -> OccupancyMap:
@@ -130,7 +133,7 @@ def test_the_reference_and_the_exact_check_agree_on_grazing_cases(case: Case) ->
         assert segments_blocked(case.blocked, *_seg(a, b)).tolist() == [False]
     if case.via is not None:                                     # the detour is free
         assert ref.path_free(np.array([case.p0, case.via, case.p1]))
-    for res, origin in FRAMES[1:]:                               # the world frame, exactly
+    for res, origin in FRAMES[1:2]:                              # the world frame, exactly
         world = ReferenceGrid(case.blocked, res, origin)
         assert world.segment_blocked(_world(case.p0, (res, origin)),
                                      _world(case.p1, (res, origin)))
@@ -208,7 +211,7 @@ def test_every_segment_tier_rejects_a_grazing_segment(case: Case) -> None:
             assert not GridSearch(case.blocked).segment_blocked(*m0, *m1)
 
 
-@pytest.mark.parametrize("frame", FRAMES, ids=["cells", "world"])
+@pytest.mark.parametrize("frame", FRAMES, ids=FRAME_IDS)
 @pytest.mark.parametrize("case", CASES, ids=IDS)
 def test_the_planners_batched_tiers_reject_a_grazing_segment(case: Case, frame) -> None:
     occ = _occupancy(case, frame)
@@ -279,7 +282,7 @@ class _Propose:
         return [self.paths[i % len(self.paths)] for i in range(len(starts_m))]
 
 
-@pytest.mark.parametrize("frame", FRAMES, ids=["cells", "world"])
+@pytest.mark.parametrize("frame", FRAMES, ids=FRAME_IDS)
 @pytest.mark.parametrize("case", CASES, ids=IDS)
 def test_the_planner_never_answers_a_grazing_line(case: Case, frame) -> None:
     occ = _occupancy(case, frame)
@@ -319,10 +322,32 @@ def test_the_final_check_rejects_a_grazing_path(case: Case, monkeypatch) -> None
     monkeypatch.setattr(GridSearch, "plan", straight)
     monkeypatch.setattr(GridSearch, "plan_many", lambda self, a, b, t: [
         straight(self, p, q, t) for p, q in zip(a, b)])
-    occ = _occupancy(case, FRAMES[1])
-    start, goal = _world(case.p0, FRAMES[1]), _world(case.p1, FRAMES[1])
+    for frame in FRAMES[1:]:
+        occ = _occupancy(case, frame)
+        start, goal = _world(case.p0, frame), _world(case.p1, frame)
+        planner = LearnedPlanner(_Propose([]), PlannerConfig(network_mode="off"))
+        for result in (planner.plan(occ, start, goal),
+                       *planner.plan_batch(occ, np.stack([start, start]),
+                                           np.stack([goal, goal]))):
+            assert result.status == PlanStatus.NO_VALID_PATH, result.path_m.tolist()
+            assert "final" in result.message
+
+
+@pytest.mark.parametrize("case", [c for c in CASES if c.miss is not None],
+                         ids=[c.name for c in CASES if c.miss is not None])
+def test_a_line_between_the_two_tolerances_gets_one_answer_single_or_batched(case) -> None:
+    """1.2e-7 cells off the blocked square: free by the exact rule (tolerance 1e-9), blocked
+    by the conservative walks (1e-6), which decide the direct line; one query and a batch must
+    agree (both refuse the direct line and search)."""
+    d = case.miss / np.abs(case.miss).max() * 2.0 ** -23
+    p0, p1 = case.p0 + d, case.p1 + d
+    assert not ReferenceGrid(case.blocked).segment_blocked(p0, p1)
+    assert not segments_blocked(case.blocked, *_seg(p0, p1))[0]
+    assert CellWalkChecker(case.blocked, 1.0, (0.0, 0.0)).segment_blocked(*p0, *p1)
+    occ = _occupancy(case, FRAMES[0])
     planner = LearnedPlanner(_Propose([]), PlannerConfig(network_mode="off"))
-    for result in (planner.plan(occ, start, goal),
-                   *planner.plan_batch(occ, np.stack([start, start]), np.stack([goal, goal]))):
-        assert result.status == PlanStatus.NO_VALID_PATH, result.path_m.tolist()
-        assert "final" in result.message
+    single = planner.plan(occ, p0, p1)
+    batch = planner.plan_batch(occ, p0[None], p1[None])[0]
+    assert single.source == batch.source == PathSource.SEARCH
+    assert np.array_equal(single.path_m, batch.path_m)
+    assert ReferenceGrid.of_map(occ).path_free(single.path_m)

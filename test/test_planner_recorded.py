@@ -40,11 +40,11 @@ pytestmark = pytest.mark.skipif(not native.available(), reason="no C compiler he
 
 # sha256 prefixes; see the module docstring for when they change.
 RECORDED_UNSEEN_MAPS = "29cfd327a78e916d"
-RECORDED_UNSEEN = "2919583df075da55"
-RECORDED_PAPER = "17b84522449ead4d"
+RECORDED_UNSEEN = "148483b1b16d99e4"
+RECORDED_PAPER = "662d03ff2fb14025"
 # The network's paths (counts and sums, see test_the_networks_paths_are_recorded).
-RECORDED_NETWORK_ONLY = {"free": 112, "nodes": 5214, "length_m": 783.76}
-RECORDED_NETWORK_SOURCE = 25
+RECORDED_NETWORK_ONLY = {"free": 114, "nodes": 5155, "length_m": 758.462}
+RECORDED_NETWORK_SOURCE = 31
 
 
 def unseen_maps() -> list[OccupancyMap]:
@@ -58,14 +58,18 @@ def unseen_maps() -> list[OccupancyMap]:
 
 
 def free_queries(occ: OccupancyMap, n: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
-    """``n`` starts and goals (world metres ``[n, 2]``), each a uniform point well inside a
-    uniformly drawn free cell."""
+    """``n`` starts and goals (world metres ``[n, 2]``): uniform points of the map's extent
+    that fall in free cells (arbitrary floats, as goals clicked in a viewer are)."""
     rng = np.random.default_rng(seed)
-    free = np.flatnonzero(~occ.blocked().ravel())
-    picks = rng.choice(free, size=(2, n))
-    cells = np.stack([picks % occ.width_cells, picks // occ.width_cells], axis=-1)
-    points = occ.cell_to_world(cells + rng.uniform(0.05, 0.95, (2, n, 2)))
-    return points[0], points[1]
+    origin = np.asarray(occ.origin_xy_m)
+    size = np.array([occ.width_cells, occ.height_cells]) * occ.resolution_m
+    points = rng.uniform(origin, origin + size, (16 * n, 2))
+    cells = np.floor((points - origin) / occ.resolution_m).astype(int)
+    cells = np.minimum(cells, [occ.width_cells - 1, occ.height_cells - 1])
+    free = points[~occ.blocked()[cells[:, 1], cells[:, 0]]]
+    if free.shape[0] < 2 * n:
+        raise ValueError(f"too few free points drawn ({free.shape[0]} of {2 * n})")
+    return free[:n], free[n:2 * n]
 
 
 def digest(results: list[PlanResult]) -> str:
@@ -97,9 +101,10 @@ def _plan(planner: LearnedPlanner, maps: list[OccupancyMap], n: int, seed0: int,
         starts, goals = free_queries(occ, n, seed0 + k)
         batch = planner.plan_batch(occ, starts, goals, allow_repair=allow_repair)
         ref = ReferenceGrid.of_map(occ)
-        for r in batch:
+        for r, start, goal in zip(batch, starts, goals):
             if r.ok:
                 assert ref.path_free(r.path_m), r.path_m.tolist()
+                assert np.array_equal(r.path_m[0], start) and np.array_equal(r.path_m[-1], goal)
         results += batch
     return results
 
