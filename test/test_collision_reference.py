@@ -351,3 +351,40 @@ def test_a_line_between_the_two_tolerances_gets_one_answer_single_or_batched(cas
     assert single.source == batch.source == PathSource.SEARCH
     assert np.array_equal(single.path_m, batch.path_m)
     assert ReferenceGrid.of_map(occ).path_free(single.path_m)
+
+
+def test_no_tier_frees_what_the_reference_blocks_near_corners() -> None:
+    """Random segments through random grid corners, moved off them by 0 to 1e-5 cells to
+    either side: wherever the reference (exact rationals) finds a touch, every tier must
+    block; the exact check must also free what the reference frees, except within its 1e-9
+    tolerance; the planner's tiered check is the exact check's verdict."""
+    rng = np.random.default_rng(8)
+    mask = rng.random((20, 20)) < 0.2
+    n = 3000
+    corner = rng.integers(1, 20, (n, 2)).astype(np.float64)
+    angle = rng.uniform(0.0, 2 * np.pi, n)
+    along = np.stack([np.cos(angle), np.sin(angle)], axis=1)
+    normal = np.stack([-along[:, 1], along[:, 0]], axis=1)
+    offset = rng.choice([0.0, 1e-12, 1e-10, 1e-8, 1e-7, 1e-5], n) * rng.choice([-1, 1], n)
+    half = rng.uniform(0.3, 6.0, n)[:, None]
+    mid = corner + offset[:, None] * normal
+    a, b = mid - half * along, mid + half * along
+    ref = ReferenceGrid(mask).segments_blocked(a.tolist(), b.tolist())
+    exact = segments_blocked(mask, a, b)
+    walk = CellWalkChecker(mask, 1.0, (0.0, 0.0))
+    tiers = {"numpy exact": exact,
+             "python cell walk": np.array([walk.segment_blocked(*p, *q)
+                                           for p, q in zip(a.tolist(), b.tolist())]),
+             "python search walk": GridSearch(mask, use_native=False).segments_blocked(a, b)}
+    if native.available():
+        tiers["C cell walk"] = walk.segments_blocked_batch(a, b)
+        tiers["C search walk"] = GridSearch(mask).segments_blocked(a, b)
+    assert 0.3 < ref.mean() < 0.95
+    for name, got in tiers.items():
+        assert not (ref & ~got).any(), (name, np.flatnonzero(ref & ~got)[:5])
+    far = np.abs(offset) >= 1e-8
+    assert np.array_equal(exact[far], ref[far])
+    occ = OccupancyMap(np.where(mask, 100, 0).astype(np.int8), 1.0, (0.0, 0.0))
+    ctx = LearnedPlanner(_Propose([]), PlannerConfig()).map_context(occ)
+    tiered = np.concatenate(ctx.segments_blocked_many([np.stack([p, q]) for p, q in zip(a, b)]))
+    assert np.array_equal(tiered, exact)
