@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import math
 from fractions import Fraction
-from typing import Iterable, Sequence
+from collections.abc import Iterable, Sequence
 
 import numpy as np
 
@@ -53,7 +53,7 @@ class ReferenceGrid:
 
     @classmethod
     def of_map(cls, occupancy: OccupancyMap,
-               blocking: BlockingConfig = BlockingConfig()) -> "ReferenceGrid":
+               blocking: BlockingConfig = BlockingConfig()) -> ReferenceGrid:
         return cls(occupancy.blocked(blocking), occupancy.resolution_m, occupancy.origin_xy_m)
 
     # ------------------------------------------------------------------------ queries

@@ -9,9 +9,10 @@ change of the planner's answers updates the recorded digests, with the reason in
 The maps' own digest is recorded apart, so a change of the generators is told from a change of
 the planner. The default config skips the network on every one of these maps (decided from
 the search's counted work alone), so those digests hold on any CPU; the network's own paths
-are recorded as counts and sums (the recall kernel is compiled for the CPU). Every SUCCESS path is also free by the exact rational reference
-(:mod:`reference_check`). The queries are drawn here (free cells, a point inside each), not by
-the product's samplers.
+are recorded as counts and sums (the recall kernel is compiled for the CPU). Every SUCCESS
+path is also free by the exact rational reference (:mod:`reference_check`) and ends exactly at
+its query. The queries are drawn here (uniform floats in free cells), not by the product's
+samplers.
 """
 
 from __future__ import annotations
