@@ -285,6 +285,22 @@ class _Propose:
 @pytest.mark.parametrize("frame", FRAMES, ids=FRAME_IDS)
 @pytest.mark.parametrize("case", CASES, ids=IDS)
 def test_the_planner_never_answers_a_grazing_line(case: Case, frame) -> None:
+    _planner_never_answers_a_grazing_line(case, frame)
+
+
+@pytest.mark.parametrize("case", CASES[::3], ids=IDS[::3])
+def test_the_planner_never_answers_a_grazing_line_without_the_c_kernels(case: Case,
+                                                                        monkeypatch) -> None:
+    """The fallback where no C compiler is found: the Python search and walk, the numpy
+    check alone."""
+    monkeypatch.setattr(native, "_LIB", None)
+    monkeypatch.setattr(native, "_LIB_ERROR", "simulated: no compiler")
+    assert not GridSearch(case.blocked).native
+    for frame in FRAMES:
+        _planner_never_answers_a_grazing_line(case, frame)
+
+
+def _planner_never_answers_a_grazing_line(case: Case, frame) -> None:
     occ = _occupancy(case, frame)
     ref = ReferenceGrid.of_map(occ)
     start, goal = _world(case.p0, frame), _world(case.p1, frame)
