@@ -26,6 +26,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+
 from lstm_planner_core.environments import generate_environment
 
 from replan_rig import ReplanRig, fail, is_free, obstacle_on_path, pick_model

@@ -25,18 +25,23 @@ from pathlib import Path
 import numpy as np
 import rclpy
 from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped
+from nav_msgs.msg import OccupancyGrid, Path as PathMsg
+from rclpy.node import Node
+
 from lstm_planner_core.collision import points_blocked
 from lstm_planner_core.environments import GOAL_REGION, generate_environment
 from lstm_planner_core.map_io import load_map
 from lstm_planner_core.models import choose_model
 from lstm_planner_core.occupancy_map import BlockingConfig, OccupancyMap
 from lstm_planner_msgs.srv import PlanPath
-from nav_msgs.msg import OccupancyGrid, Path as PathMsg
-from rclpy.node import Node
-
 from lstm_planner_ros import conversions as conv
-from lstm_planner_ros.harness import (NodeProcess, RosoutWatcher, installed_executable,
-                                      spin_until, write_tiny_model)
+from lstm_planner_ros.harness import (
+    NodeProcess,
+    RosoutWatcher,
+    installed_executable,
+    spin_until,
+    write_tiny_model,
+)
 from lstm_planner_ros.qos import MAP_QOS, PLAN_QOS, POSE_QOS
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -20,6 +20,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+
 from lstm_planner_core.environments import generate_environment
 from lstm_planner_core.plotting import draw_occupancy, pyplot, save_figure
 

@@ -25,8 +25,7 @@ sys.path.insert(0, str(ROOT / "src" / "lstm_planner_core"))
 
 from lstm_planner_core.cli_maps import read_map_dir  # noqa: E402
 from lstm_planner_core.dataset import resample_path, sample_pairs  # noqa: E402
-from lstm_planner_core.expert import (ExpertConfig, ExpertPlanner, Teacher,  # noqa: E402
-                                      default_clearance_m)
+from lstm_planner_core.expert import ExpertConfig, ExpertPlanner, Teacher, default_clearance_m  # noqa: E402
 
 NODES = 32
 ROUTE_CHANGE_M = 0.1

@@ -10,10 +10,11 @@ from pathlib import Path
 
 import numpy as np
 
-from lstm_fixtures import FakeMapSamples, fake_samples, tiny_cae_checkpoint, tiny_config
 from lstm_planner_core.dataset import resample_path
 from lstm_planner_core.training import OneProcess, train_lstm
 from lstm_planner_core.training_ddp import DDPContext, init_from_env, train_lstm_ddp
+
+from lstm_fixtures import FakeMapSamples, fake_samples, tiny_cae_checkpoint, tiny_config
 
 EPOCHS = 4   # 5 steps an epoch: 20 steps
 

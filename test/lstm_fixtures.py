@@ -14,15 +14,17 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from lstm_planner_core.checkpoint import (PathModel, Provenance, cae_checkpoint_dict,
-                                          load_model)
-from lstm_planner_core.environments import (GOAL_REGION, START_REGION, Box,
-                                            environment_from_obstacles)
+from lstm_planner_core.checkpoint import PathModel, Provenance, cae_checkpoint_dict, load_model
+from lstm_planner_core.environments import (
+    GOAL_REGION,
+    START_REGION,
+    Box,
+    environment_from_obstacles,
+)
 from lstm_planner_core.networks import CAE, CAEConfig, PathLSTM, PathLSTMConfig
 from lstm_planner_core.occupancy_map import OccupancyMap
 from lstm_planner_core.recall import RecallConfig
-from lstm_planner_core.training import (LSTMTrainConfig, lstm_loss, prepare_lstm_data,
-                                        train_lstm)
+from lstm_planner_core.training import LSTMTrainConfig, lstm_loss, prepare_lstm_data, train_lstm
 
 torch.set_num_threads(1)
 

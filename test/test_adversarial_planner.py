@@ -19,14 +19,19 @@ from pathlib import Path
 import numpy as np
 import pytest
 import rclpy
-from lstm_planner_core.occupancy_map import OccupancyMap
-from lstm_planner_msgs.srv import PlanPath
 from nav_msgs.msg import OccupancyGrid
 from rclpy.node import Node
 
+from lstm_planner_core.occupancy_map import OccupancyMap
+from lstm_planner_msgs.srv import PlanPath
 from lstm_planner_ros import conversions as conv
-from lstm_planner_ros.harness import (NodeProcess, RosoutWatcher, installed_executable,
-                                      spin_until, write_tiny_model)
+from lstm_planner_ros.harness import (
+    NodeProcess,
+    RosoutWatcher,
+    installed_executable,
+    spin_until,
+    write_tiny_model,
+)
 from lstm_planner_ros.qos import MAP_QOS, SERVICE_QOS
 from lstm_planner_ros.stress import _pose, concurrent_calls, goal_burst, rss_bytes
 

@@ -10,8 +10,14 @@ import pytest
 
 from lstm_planner_core.cli import main
 from lstm_planner_core.map_io import load_map
-from lstm_planner_core.movingai import (MovingAIError, queries_path, read_map, read_queries,
-                                        read_scenario, write_queries)
+from lstm_planner_core.movingai import (
+    MovingAIError,
+    queries_path,
+    read_map,
+    read_queries,
+    read_scenario,
+    write_queries,
+)
 
 MAP = """type octile
 height 4

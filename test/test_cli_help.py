@@ -7,6 +7,7 @@ import argparse
 import re
 
 import pytest
+
 from lstm_planner_core.cli import build_parser
 
 

@@ -19,8 +19,13 @@ def model_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """An untrained tiny CAE + LSTM model directory (seeded)."""
     import torch
 
-    from lstm_planner_core.checkpoint import (MODEL_FILE, Provenance, cae_checkpoint_dict,
-                                              lstm_checkpoint_dict, save_checkpoint)
+    from lstm_planner_core.checkpoint import (
+        MODEL_FILE,
+        Provenance,
+        cae_checkpoint_dict,
+        lstm_checkpoint_dict,
+        save_checkpoint,
+    )
     from lstm_planner_core.networks import CAE, CAEConfig, PathLSTM, PathLSTMConfig
     torch.manual_seed(1)
     prov = Provenance(command="test", versions={"torch": str(torch.__version__)})

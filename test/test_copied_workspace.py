@@ -24,12 +24,12 @@ import numpy as np
 import pytest
 import rclpy
 from geometry_msgs.msg import PoseStamped
-from lstm_planner_core.collision import path_is_free_m
-from lstm_planner_core.map_io import load_map
-from lstm_planner_core.occupancy_map import BlockingConfig
 from nav_msgs.msg import OccupancyGrid, Path as PathMsg
 from rclpy.node import Node
 
+from lstm_planner_core.collision import path_is_free_m
+from lstm_planner_core.map_io import load_map
+from lstm_planner_core.occupancy_map import BlockingConfig
 from lstm_planner_ros import conversions as conv
 from lstm_planner_ros.harness import NodeProcess, RosoutWatcher, installed_executable
 from lstm_planner_ros.qos import MAP_QOS, PLAN_QOS, POSE_QOS

@@ -8,8 +8,13 @@ import pytest
 from lstm_planner_core.collision import path_is_free_m, segments_blocked
 from lstm_planner_core.dataset import resample_path
 from lstm_planner_core.environments import GOAL_REGION, START_REGION, generate_environment
-from lstm_planner_core.expert import (ExpertConfig, ExpertPlanner, ExpertStatus, Teacher,
-                                      CellWalkChecker)
+from lstm_planner_core.expert import (
+    CellWalkChecker,
+    ExpertConfig,
+    ExpertPlanner,
+    ExpertStatus,
+    Teacher,
+)
 from lstm_planner_core.map_io import load_map
 from lstm_planner_core.occupancy_map import BlockingConfig, OccupancyMap
 

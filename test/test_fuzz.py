@@ -22,17 +22,16 @@ import numpy as np
 import pytest
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import Pose, PoseStamped
-from hypothesis import HealthCheck, given, settings
-from hypothesis import strategies as st
+from hypothesis import HealthCheck, given, settings, strategies as st
+from nav_msgs.msg import OccupancyGrid
+from PIL import Image
+
 from lstm_planner_core.collision import path_is_free_m
 from lstm_planner_core.map_io import load_map
 from lstm_planner_core.occupancy_map import BlockingConfig, MapError, OccupancyMap
 from lstm_planner_core.planner import LearnedPlanner, PlannerConfig
 from lstm_planner_core.planner_types import PlanStatus
 from lstm_planner_msgs.srv import PlanPath
-from nav_msgs.msg import OccupancyGrid
-from PIL import Image
-
 from lstm_planner_ros import conversions as conv
 from lstm_planner_ros.harness import write_tiny_model
 

@@ -10,22 +10,37 @@ import numpy as np
 import pytest
 import torch
 
-from lstm_fixtures import (TINY_RESIDUAL, fake_samples, tiny_cae_checkpoint, tiny_cae_model,
-                           tiny_config)
 from lstm_planner_core.checkpoint import load_model, read_checkpoint
 from lstm_planner_core.cli_maps import load_environment, read_map_dir, save_environment
 from lstm_planner_core.collision import segments_blocked
-from lstm_planner_core.environments import (ENVIRONMENT_PRESETS, GOAL_REGION, START_REGION,
-                                            WORKSPACE, Box, EnvironmentConfig,
-                                            environment_config_from_dict, environment_preset,
-                                            generate_environment, perturb_environment,
-                                            rasterise, staircase)
+from lstm_planner_core.environments import (
+    ENVIRONMENT_PRESETS,
+    GOAL_REGION,
+    START_REGION,
+    WORKSPACE,
+    Box,
+    EnvironmentConfig,
+    environment_config_from_dict,
+    environment_preset,
+    generate_environment,
+    perturb_environment,
+    rasterise,
+    staircase,
+)
 from lstm_planner_core.evaluate import MapEvaluation, paths_free_world, success_summary
 from lstm_planner_core.models import choose_model, default_model_dir, general_beats_paper
 from lstm_planner_core.networks import ConfigError
 from lstm_planner_core.occupancy_map import OccupancyMap
 from lstm_planner_core.symmetry import SYMMETRIES, SYMMETRY, augmentation
 from lstm_planner_core.training import LSTMTrainConfig, prepare_lstm_data, train_lstm
+
+from lstm_fixtures import (
+    TINY_RESIDUAL,
+    fake_samples,
+    tiny_cae_checkpoint,
+    tiny_cae_model,
+    tiny_config,
+)
 
 torch.set_num_threads(1)
 ROOT = Path(__file__).resolve().parents[1]

@@ -243,8 +243,14 @@ def test_planner_on_a_map_with_origin_and_resolution() -> None:
 
 
 def test_the_public_api_plans_a_map_file(tmp_path: Path) -> None:
-    from lstm_planner_core import (LearnedPlanner as Planner, PlannerConfig as Config,
-                                   PlanResult, PlanStatus as Status, load_map, save_map)
+    from lstm_planner_core import (
+        LearnedPlanner as Planner,
+        PlannerConfig as Config,
+        PlanResult,
+        PlanStatus as Status,
+        load_map,
+        save_map,
+    )
     grid = np.zeros((30, 30), dtype=np.int8)
     grid[0:25, 15] = 100
     save_map(OccupancyMap(grid, 0.1), tmp_path / "m.yaml")

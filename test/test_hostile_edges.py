@@ -9,12 +9,16 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
 from lstm_planner_core.map_io import load_map
 from lstm_planner_core.map_limits import MapLimitError, MapLimits
 from lstm_planner_core.occupancy_map import MapError, OccupancyMap
-
-from lstm_planner_ros.dataset_goals import (BuilderLimits, DatasetGoalError, dataset_dir,
-                                            prepare_data_root)
+from lstm_planner_ros.dataset_goals import (
+    BuilderLimits,
+    DatasetGoalError,
+    dataset_dir,
+    prepare_data_root,
+)
 from lstm_planner_ros.plan_service import Admission, PlanWorker
 
 # ---------------------------------------------------------------------- the planning queue

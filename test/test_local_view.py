@@ -9,13 +9,27 @@ import numpy as np
 import pytest
 import torch
 
-from lstm_fixtures import (TINY_RESIDUAL, fake_samples, overfit_one_batch, random_model,
-                           tiny_cae_checkpoint, tiny_config)
 from lstm_planner_core.checkpoint import load_model
-from lstm_planner_core.networks import (ConfigError, PathLSTM, PathLSTMConfig, carry_weights,
-                                        cell_centres, cell_offsets, local_patches)
-from lstm_planner_core.recall import RecallConfig, RecallError, Recaller
+from lstm_planner_core.networks import (
+    ConfigError,
+    PathLSTM,
+    PathLSTMConfig,
+    carry_weights,
+    cell_centres,
+    cell_offsets,
+    local_patches,
+)
+from lstm_planner_core.recall import RecallConfig, Recaller, RecallError
 from lstm_planner_core.training import train_lstm
+
+from lstm_fixtures import (
+    TINY_RESIDUAL,
+    fake_samples,
+    overfit_one_batch,
+    random_model,
+    tiny_cae_checkpoint,
+    tiny_config,
+)
 
 torch.set_num_threads(1)
 

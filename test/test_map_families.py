@@ -8,11 +8,23 @@ from scipy import ndimage
 
 from lstm_planner_core import cli
 from lstm_planner_core.environments import environment_preset, generate_environment
-from lstm_planner_core.map_families import (MIN_FREE_FRACTION, MapFamilyError, MazeConfig,
-                                            RoomsConfig, SlamConfig, default_config,
-                                            family_names, generate)
-from lstm_planner_core.map_family_tools import (connect_regions, grid_edges, near,
-                                                random_spanning_tree, rect_mask)
+from lstm_planner_core.map_families import (
+    MIN_FREE_FRACTION,
+    MapFamilyError,
+    MazeConfig,
+    RoomsConfig,
+    SlamConfig,
+    default_config,
+    family_names,
+    generate,
+)
+from lstm_planner_core.map_family_tools import (
+    connect_regions,
+    grid_edges,
+    near,
+    random_spanning_tree,
+    rect_mask,
+)
 from lstm_planner_core.map_io import load_map
 from lstm_planner_core.occupancy_map import OccupancyMap
 

@@ -6,9 +6,15 @@ import yaml
 from PIL import Image
 
 from lstm_planner_core.collision import segments_blocked
-from lstm_planner_core.environments import (GOAL_REGION, START_REGION, WORKSPACE, Box,
-                                            EnvironmentConfig, generate_environment,
-                                            perturb_environment)
+from lstm_planner_core.environments import (
+    GOAL_REGION,
+    START_REGION,
+    WORKSPACE,
+    Box,
+    EnvironmentConfig,
+    generate_environment,
+    perturb_environment,
+)
 from lstm_planner_core.map_io import MapFileConfig, load_map, save_map
 from lstm_planner_core.occupancy_map import BlockingConfig, MapError, OccupancyMap
 

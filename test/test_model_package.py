@@ -8,8 +8,12 @@ import os
 import runpy
 from pathlib import Path
 
-from lstm_planner_core.models import (MODELS_PACKAGE, SHIPPED_MODEL_NAMES, default_model_dir,
-                                      installed_models_roots)
+from lstm_planner_core.models import (
+    MODELS_PACKAGE,
+    SHIPPED_MODEL_NAMES,
+    default_model_dir,
+    installed_models_roots,
+)
 
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGE_DIR = ROOT / "src" / MODELS_PACKAGE

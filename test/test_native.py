@@ -9,10 +9,11 @@ import numpy as np
 import pytest
 import torch
 
-from lstm_fixtures import TINY_LSTM, TINY_RESIDUAL, random_model
 from lstm_planner_core import native
 from lstm_planner_core.cell_walk import CellWalkChecker
-from lstm_planner_core.recall import RecallConfig, RecallError, Recaller
+from lstm_planner_core.recall import RecallConfig, Recaller, RecallError
+
+from lstm_fixtures import TINY_LSTM, TINY_RESIDUAL, random_model
 
 torch.set_num_threads(1)
 

@@ -4,15 +4,29 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+
 from lstm_planner_core.collision import path_is_free_m, points_blocked, segments_blocked
-from lstm_planner_core.costmap import (CostmapConfig, lethal_cells, obstacle_cells,
-                                       planning_map_from_costmap)
+from lstm_planner_core.costmap import (
+    CostmapConfig,
+    lethal_cells,
+    obstacle_cells,
+    planning_map_from_costmap,
+)
 from lstm_planner_core.occupancy_map import BlockingConfig, MapError, OccupancyMap
 from lstm_planner_core.planner_types import PlanResult, PlanStatus
-from lstm_planner_core.replanning import (ActivePath, ReplanConfig, ReplanDecision,
-                                          ReplanPolicy, remaining_path)
-from lstm_planner_core.start_escape import (EscapeConfig, EscapeStatus, find_escape,
-                                            plan_with_escape)
+from lstm_planner_core.replanning import (
+    ActivePath,
+    ReplanConfig,
+    ReplanDecision,
+    ReplanPolicy,
+    remaining_path,
+)
+from lstm_planner_core.start_escape import (
+    EscapeConfig,
+    EscapeStatus,
+    find_escape,
+    plan_with_escape,
+)
 
 RES = 0.02
 

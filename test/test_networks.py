@@ -6,12 +6,29 @@ import numpy as np
 import pytest
 import torch
 
+from lstm_planner_core.checkpoint import (
+    FORMAT_VERSION,
+    MODEL_FILE,
+    CheckpointError,
+    Provenance,
+    cae_checkpoint_dict,
+    load_cae,
+    load_model,
+    lstm_checkpoint_dict,
+    read_checkpoint,
+    save_checkpoint,
+)
+from lstm_planner_core.networks import (
+    CAE,
+    CODE_SIZE,
+    CAEConfig,
+    ConfigError,
+    PathLSTM,
+    PathLSTMConfig,
+    config_from_dict,
+)
+
 from lstm_fixtures import TINY_LSTM, random_model
-from lstm_planner_core.checkpoint import (FORMAT_VERSION, MODEL_FILE, CheckpointError,
-                                          Provenance, cae_checkpoint_dict, load_cae, load_model,
-                                          lstm_checkpoint_dict, read_checkpoint, save_checkpoint)
-from lstm_planner_core.networks import (CAE, CODE_SIZE, CAEConfig, ConfigError, PathLSTM,
-                                        PathLSTMConfig, config_from_dict)
 
 torch.set_num_threads(1)
 

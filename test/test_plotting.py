@@ -4,6 +4,7 @@ every reference line in the legend."""
 from __future__ import annotations
 
 import numpy as np
+
 from lstm_planner_core.plotting import benchmark_figure, pyplot, save_figure
 
 NAMES = ["learned (network only)", "learned (guarantee)", "RRT-Connect + shortcut",

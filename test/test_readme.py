@@ -18,6 +18,7 @@ import subprocess
 from pathlib import Path
 
 import pytest
+
 from lstm_planner_core.cli import build_parser
 
 ROOT = Path(__file__).resolve().parents[1]

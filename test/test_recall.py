@@ -8,13 +8,19 @@ import numpy as np
 import pytest
 import torch
 
-from lstm_fixtures import (TINY_LSTM, TINY_RECALL, TINY_RESIDUAL, fake_samples, random_model,
-                           tiny_trained_model)
 from lstm_planner_core.checkpoint import load_model
 from lstm_planner_core.evaluate import evaluate_queries, measure_latency, paths_free_world
 from lstm_planner_core.frames import NetworkFrame
-from lstm_planner_core.recall import (RecallConfig, RecallError, Recaller,
-                                      model_recall_config)
+from lstm_planner_core.recall import RecallConfig, Recaller, RecallError, model_recall_config
+
+from lstm_fixtures import (
+    TINY_LSTM,
+    TINY_RECALL,
+    TINY_RESIDUAL,
+    fake_samples,
+    random_model,
+    tiny_trained_model,
+)
 
 torch.set_num_threads(1)
 

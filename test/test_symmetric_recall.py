@@ -9,15 +9,25 @@ import dataclasses
 import numpy as np
 import pytest
 
-from lstm_fixtures import TINY_RESIDUAL, fake_samples, random_model
 from lstm_planner_core.evaluate import anywhere_queries, evaluate_queries, paths_free_world
-from lstm_planner_core.planner import (LearnedPlanner, NetworkProposer, PlannerConfig,
-                                       PlannerConfigError)
+from lstm_planner_core.planner import (
+    LearnedPlanner,
+    NetworkProposer,
+    PlannerConfig,
+    PlannerConfigError,
+)
 from lstm_planner_core.planner_types import PathSource, PlanStatus
 from lstm_planner_core.recall import RecallConfig, Recaller
-from lstm_planner_core.symmetric_recall import (MAX_ATTEMPTS, PROPOSAL_ORDER, SymmetricContexts,
-                                                check_attempts, recall_until_free)
+from lstm_planner_core.symmetric_recall import (
+    MAX_ATTEMPTS,
+    PROPOSAL_ORDER,
+    SymmetricContexts,
+    check_attempts,
+    recall_until_free,
+)
 from lstm_planner_core.symmetry import SYMMETRIES
+
+from lstm_fixtures import TINY_RESIDUAL, fake_samples, random_model
 
 VIEW = dataclasses.replace(TINY_RESIDUAL, patch_size=5, patch_hidden=12)
 RECALL = RecallConfig(goal_threshold=0.1, max_steps=12)

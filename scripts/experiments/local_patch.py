@@ -35,8 +35,12 @@ import torch.nn.functional as F
 
 from lstm_planner_core.checkpoint import load_cae
 from lstm_planner_core.dataset import load_dataset
-from lstm_planner_core.evaluate import (anywhere_queries, paths_free_world, random_queries,
-                                        unseen_environments)
+from lstm_planner_core.evaluate import (
+    anywhere_queries,
+    paths_free_world,
+    random_queries,
+    unseen_environments,
+)
 from lstm_planner_core.frames import NetworkFrame
 from lstm_planner_core.training import _collision_term, clearance_field
 

@@ -34,8 +34,14 @@ from typing import Any
 
 import torch
 
-from lstm_planner_core.networks import (CAE, CAEConfig, ConfigError, PathLSTM, PathLSTMConfig,
-                                        config_from_dict)
+from lstm_planner_core.networks import (
+    CAE,
+    CAEConfig,
+    ConfigError,
+    PathLSTM,
+    PathLSTMConfig,
+    config_from_dict,
+)
 
 FORMAT = "lstm-planner-checkpoint"
 FORMAT_VERSION = 1

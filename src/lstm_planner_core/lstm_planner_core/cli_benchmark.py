@@ -63,8 +63,14 @@ def _default_maps() -> list[Path]:
 
 def run(args: argparse.Namespace) -> int:
     """Run ``benchmark`` with parsed arguments; returns the exit code."""
-    from lstm_planner_core.benchmark import (BenchmarkConfig, markdown_table, run_benchmark,
-                                             save_png, write_json, write_ompl_log)
+    from lstm_planner_core.benchmark import (
+        BenchmarkConfig,
+        markdown_table,
+        run_benchmark,
+        save_png,
+        write_json,
+        write_ompl_log,
+    )
     from lstm_planner_core.map_io import load_map
 
     if args.max_maps < 1:
@@ -138,8 +144,12 @@ def _run_real_maps(args: argparse.Namespace) -> int:
 def _planner(args: argparse.Namespace) -> tuple[Path, Any]:
     """The model directory and the planner the benchmark runs (the shipped model by default)."""
     from lstm_planner_core.cli_plan import default_model_dir
-    from lstm_planner_core.planner import (LearnedPlanner, ModelLoadError, PlannerConfig,
-                                           PlannerConfigError)
+    from lstm_planner_core.planner import (
+        LearnedPlanner,
+        ModelLoadError,
+        PlannerConfig,
+        PlannerConfigError,
+    )
     model_dir = args.model if args.model is not None else default_model_dir()
     try:
         return model_dir, LearnedPlanner.from_model_dir(model_dir, PlannerConfig(

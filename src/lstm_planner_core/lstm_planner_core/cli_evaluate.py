@@ -168,8 +168,12 @@ def _summary(out: Path, name: str, payload: dict[str, Any]) -> None:
 
 def _report_runs(args: argparse.Namespace, name: str, runs: list[Any],
                  maps: list[Any], extra: dict[str, Any] | None = None) -> int:
-    from lstm_planner_core.evaluate import (format_table, plot_examples, success_summary,
-                                            write_rows_csv)
+    from lstm_planner_core.evaluate import (
+        format_table,
+        plot_examples,
+        success_summary,
+        write_rows_csv,
+    )
     out = _out(args, name)
     rows = [r.evaluation for r in runs]
     print(format_table(rows))
@@ -187,9 +191,9 @@ def _report_runs(args: argparse.Namespace, name: str, runs: list[Any],
 
 def run_table3(args: argparse.Namespace) -> int:
     """Table 3 on the dataset's maps."""
-    from lstm_planner_core.evaluate import table3
     from lstm_planner_core.cli_maps import read_map_dir
     from lstm_planner_core.environments import Environment
+    from lstm_planner_core.evaluate import table3
     recaller, samples = _setup(args)
     if args.maps is not None:
         items = read_map_dir(args.maps)
@@ -221,8 +225,12 @@ def run_unseen(args: argparse.Namespace) -> int:
 
 def run_perturb(args: argparse.Namespace) -> int:
     """Fig. 8 on one trained map."""
-    from lstm_planner_core.evaluate import (environment_of, perturb_curve, plot_perturb,
-                                            write_rows_csv)
+    from lstm_planner_core.evaluate import (
+        environment_of,
+        perturb_curve,
+        plot_perturb,
+        write_rows_csv,
+    )
     recaller, samples = _setup(args)
     if not 0 <= args.map_index < len(samples):
         raise UserError(f"--map-index {args.map_index} outside 0..{len(samples) - 1}")

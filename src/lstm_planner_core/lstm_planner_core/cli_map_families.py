@@ -16,8 +16,13 @@ from pathlib import Path
 from typing import Sequence
 
 from lstm_planner_core.cli import UserError
-from lstm_planner_core.map_families import (config_summary, default_config, describe_family,
-                                            family_names, generate)
+from lstm_planner_core.map_families import (
+    config_summary,
+    default_config,
+    describe_family,
+    family_names,
+    generate,
+)
 from lstm_planner_core.map_io import save_map
 from lstm_planner_core.occupancy_map import OccupancyMap
 from lstm_planner_core.plotting import draw_occupancy, pyplot, save_figure

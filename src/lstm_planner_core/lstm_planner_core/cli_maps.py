@@ -15,12 +15,17 @@ import os
 from pathlib import Path
 from typing import Sequence
 
-
 from lstm_planner_core.cli import UserError, user_input
 from lstm_planner_core.cli_map_families import add_family_options, generate_families
-from lstm_planner_core.environments import (ENVIRONMENT_PRESETS, GOAL_REGION, START_REGION,
-                                            Box, Environment, environment_preset,
-                                            generate_environment)
+from lstm_planner_core.environments import (
+    ENVIRONMENT_PRESETS,
+    GOAL_REGION,
+    START_REGION,
+    Box,
+    Environment,
+    environment_preset,
+    generate_environment,
+)
 from lstm_planner_core.map_io import load_map, save_map
 from lstm_planner_core.occupancy_map import MapError, OccupancyMap
 from lstm_planner_core.plotting import draw_occupancy, pyplot, save_figure
@@ -175,8 +180,7 @@ def _cmd_show(args: argparse.Namespace) -> int:
 
 def _cmd_import(args: argparse.Namespace) -> int:
     from lstm_planner_core.map_io import save_map
-    from lstm_planner_core.movingai import (queries_path, read_map, read_scenario,
-                                            write_queries)
+    from lstm_planner_core.movingai import queries_path, read_map, read_scenario, write_queries
     if not (args.resolution > 0.0 and args.resolution < float("inf")):
         raise UserError(f"--resolution must be finite and > 0, got {args.resolution}")
     out = Path(args.out)

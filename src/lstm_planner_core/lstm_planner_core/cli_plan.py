@@ -23,6 +23,7 @@ from typing import Any, TextIO
 import numpy as np
 
 from lstm_planner_core.cli import UserError, user_input
+
 # The default model is chosen in one place (models.py); re-exported for cli_benchmark.
 from lstm_planner_core.models import default_model_dir
 from lstm_planner_core.occupancy_map import BlockingConfig, OccupancyMap
@@ -104,8 +105,12 @@ def add_attempts_argument(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     """Run ``plan`` with parsed arguments; returns the exit code."""
     from lstm_planner_core.map_io import load_map
-    from lstm_planner_core.planner import (LearnedPlanner, ModelLoadError, PlannerConfig,
-                                           PlannerConfigError)
+    from lstm_planner_core.planner import (
+        LearnedPlanner,
+        ModelLoadError,
+        PlannerConfig,
+        PlannerConfigError,
+    )
 
     starts, goals = _queries(args)
     occupancy = load_map(args.map, map_limits_of(args))

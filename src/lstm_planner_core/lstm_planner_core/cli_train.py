@@ -25,8 +25,13 @@ from pathlib import Path
 import yaml
 
 from lstm_planner_core.cli import UserError, user_input
-from lstm_planner_core.training import (CAETrainConfig, LSTMTrainConfig, TrainingRecipe,
-                                        load_recipe, train_config_to_dict)
+from lstm_planner_core.training import (
+    CAETrainConfig,
+    LSTMTrainConfig,
+    TrainingRecipe,
+    load_recipe,
+    train_config_to_dict,
+)
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:

@@ -28,11 +28,24 @@ from typing import Any, Callable, Union
 
 import numpy as np
 
-from lstm_planner_core.map_families_built import (CorridorsConfig, MazeConfig, RoomsConfig,
-                                                  WarehouseConfig, draw_corridors, draw_maze,
-                                                  draw_rooms, draw_warehouse)
-from lstm_planner_core.map_families_open import (CaveConfig, CityConfig, ClutterConfig,
-                                                 draw_cave, draw_city, draw_clutter)
+from lstm_planner_core.map_families_built import (
+    CorridorsConfig,
+    MazeConfig,
+    RoomsConfig,
+    WarehouseConfig,
+    draw_corridors,
+    draw_maze,
+    draw_rooms,
+    draw_warehouse,
+)
+from lstm_planner_core.map_families_open import (
+    CaveConfig,
+    CityConfig,
+    ClutterConfig,
+    draw_cave,
+    draw_city,
+    draw_clutter,
+)
 from lstm_planner_core.map_families_slam import SlamConfig, draw_slam
 from lstm_planner_core.map_family_tools import MapFamilyError, largest_component
 from lstm_planner_core.occupancy_map import OccupancyMap

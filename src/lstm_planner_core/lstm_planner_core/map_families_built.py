@@ -13,11 +13,22 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from lstm_planner_core.map_family_tools import (MapFamilyError, check_probability, check_range,
-                                                expand_runs, grid_edges, log_uniform,
-                                                metres_to_cells, near, partition, positive_range,
-                                                random_boxes, random_spanning_tree, ranges,
-                                                rect_mask)
+from lstm_planner_core.map_family_tools import (
+    MapFamilyError,
+    check_probability,
+    check_range,
+    expand_runs,
+    grid_edges,
+    log_uniform,
+    metres_to_cells,
+    near,
+    partition,
+    positive_range,
+    random_boxes,
+    random_spanning_tree,
+    ranges,
+    rect_mask,
+)
 
 Range = tuple[float, float]
 

@@ -13,10 +13,18 @@ import numpy as np
 from scipy import ndimage
 
 from lstm_planner_core.map_families_built import RoomsConfig, draw_rooms
-from lstm_planner_core.map_family_tools import (MapFamilyError, check_probability, check_range,
-                                                connect_regions, log_uniform, metres_to_cells,
-                                                positive_range, random_boxes, smooth_noise,
-                                                threshold_fraction)
+from lstm_planner_core.map_family_tools import (
+    MapFamilyError,
+    check_probability,
+    check_range,
+    connect_regions,
+    log_uniform,
+    metres_to_cells,
+    positive_range,
+    random_boxes,
+    smooth_noise,
+    threshold_fraction,
+)
 
 Range = tuple[float, float]
 

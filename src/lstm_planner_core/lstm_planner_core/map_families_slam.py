@@ -14,12 +14,23 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import ndimage
 
-from lstm_planner_core.map_families_built import (CorridorsConfig, RoomsConfig,
-                                                  WarehouseConfig, draw_corridors, draw_rooms,
-                                                  draw_warehouse)
+from lstm_planner_core.map_families_built import (
+    CorridorsConfig,
+    RoomsConfig,
+    WarehouseConfig,
+    draw_corridors,
+    draw_rooms,
+    draw_warehouse,
+)
 from lstm_planner_core.map_families_open import CaveConfig, draw_cave
-from lstm_planner_core.map_family_tools import (MapFamilyError, check_probability, check_range,
-                                                largest_component, near, smooth_noise)
+from lstm_planner_core.map_family_tools import (
+    MapFamilyError,
+    check_probability,
+    check_range,
+    largest_component,
+    near,
+    smooth_noise,
+)
 
 Range = tuple[float, float]
 SLAM_BASES = ("rooms", "corridors", "warehouse", "cave")

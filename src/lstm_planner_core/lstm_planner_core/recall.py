@@ -37,10 +37,15 @@ import torch
 from lstm_planner_core.checkpoint import PathModel
 from lstm_planner_core.frames import NetworkFrame
 from lstm_planner_core.native_recall import NativeEngine, NativeUnavailable
-from lstm_planner_core.recall_engine import (DTYPES, NumpyEngine, RecallConfig, RecallError,
-                                             view_inputs)
 from lstm_planner_core.networks import PathLSTM
 from lstm_planner_core.occupancy_map import BlockingConfig, OccupancyMap
+from lstm_planner_core.recall_engine import (
+    DTYPES,
+    NumpyEngine,
+    RecallConfig,
+    RecallError,
+    view_inputs,
+)
 
 LOG = logging.getLogger(__name__)
 

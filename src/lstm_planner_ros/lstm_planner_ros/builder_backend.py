@@ -10,9 +10,10 @@ finished shards stay and the same goal resumes).
 
 from __future__ import annotations
 
-from lstm_planner_core.dataset_ray import BACKENDS, BuildBackend
 from rcl_interfaces.msg import ParameterDescriptor, ParameterType
 from rclpy.node import Node
+
+from lstm_planner_core.dataset_ray import BACKENDS, BuildBackend
 
 
 def declare_build_backend(node: Node) -> BuildBackend:

@@ -21,12 +21,13 @@ from typing import TYPE_CHECKING
 import numpy as np
 from builtin_interfaces.msg import Duration, Time
 from geometry_msgs.msg import Pose, PoseStamped, PoseWithCovarianceStamped, Quaternion
+from nav_msgs.msg import MapMetaData, OccupancyGrid, Path
+
 from lstm_planner_core.map_limits import MapLimits
 from lstm_planner_core.occupancy_map import MapError, OccupancyMap
 from lstm_planner_core.planner_types import PlanResult, PlanStatus
 from lstm_planner_msgs.action import BuildDataset
 from lstm_planner_msgs.srv import PlanPath
-from nav_msgs.msg import MapMetaData, OccupancyGrid, Path
 
 if TYPE_CHECKING:  # the dataset stack (OMPL) is imported only by the builder's conversions
     from lstm_planner_core.dataset import BuildProgress, BuildSummary, DatasetConfig

@@ -38,10 +38,6 @@ from pathlib import Path
 from typing import Any
 
 import rclpy
-from lstm_planner_core.map_limits import MapLimits
-from lstm_planner_core.dataset_ray import BuildBackend
-from lstm_planner_core.occupancy_map import OccupancyMap
-from lstm_planner_msgs.action import BuildDataset
 from nav_msgs.msg import OccupancyGrid
 from rcl_interfaces.msg import IntegerRange, ParameterDescriptor
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
@@ -50,13 +46,23 @@ from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 
+from lstm_planner_core.dataset_ray import BuildBackend
+from lstm_planner_core.map_limits import MapLimits
+from lstm_planner_core.occupancy_map import OccupancyMap
+from lstm_planner_msgs.action import BuildDataset
 from lstm_planner_ros import conversions as conv
 from lstm_planner_ros.builder_backend import declare_build_backend
-from lstm_planner_ros.spinning import spin_until_shutdown
-from lstm_planner_ros.dataset_goals import (DEFAULT_MAX_PAIRS_PER_MAP, DEFAULT_MAX_RANDOM_MAPS,
-                                            BuilderLimits, DatasetGoalError, available_cores,
-                                            dataset_dir, prepare_data_root)
+from lstm_planner_ros.dataset_goals import (
+    DEFAULT_MAX_PAIRS_PER_MAP,
+    DEFAULT_MAX_RANDOM_MAPS,
+    BuilderLimits,
+    DatasetGoalError,
+    available_cores,
+    dataset_dir,
+    prepare_data_root,
+)
 from lstm_planner_ros.qos import MAP_QOS
+from lstm_planner_ros.spinning import spin_until_shutdown
 
 NODE_NAME = "dataset_builder_node"
 # How often the execute callback relays progress and checks for a cancel request.

@@ -6,10 +6,11 @@ cancel it on Ctrl-C.
     dataset_client --name ros_v1 --teacher shortest_clearance --workers 2 --no-progress
 
 The goal's fields are lstm_planner_msgs/action/BuildDataset's (``--name`` fills
-``dataset_name``: a relative name inside the node's ``data_root`` parameter). Ctrl-C asks the node to cancel and waits for its answer (a cancelled build
-resumes when the same goal is sent again). Exit status 0 when the dataset is complete, 3 when
-the node aborted the build (the reason is printed), 130 when cancelled, 2 when the action
-server is not found or does not answer in time.
+``dataset_name``: a relative name inside the node's ``data_root`` parameter). Ctrl-C asks the
+node to cancel and waits for its answer (a cancelled build resumes when the same goal is sent
+again). Exit status 0 when the dataset is complete, 3 when the node aborted the build (the
+reason is printed), 130 when cancelled, 2 when the action server is not found or does not
+answer in time.
 """
 
 from __future__ import annotations
@@ -21,13 +22,13 @@ from typing import Any
 
 import rclpy
 from action_msgs.msg import GoalStatus
-from lstm_planner_core.cli_help import DefaultsHelpFormatter
-from lstm_planner_msgs.action import BuildDataset
 from rclpy.action import ActionClient
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
-from lstm_planner_ros.cli_common import split_argv, spin_until
+from lstm_planner_core.cli_help import DefaultsHelpFormatter
+from lstm_planner_msgs.action import BuildDataset
+from lstm_planner_ros.cli_common import spin_until, split_argv
 
 NAME = "dataset_client"
 # How long a cancel request and the build's last answer may take after Ctrl-C (seconds).

@@ -21,19 +21,28 @@ from pathlib import Path
 
 import rclpy
 from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped
-from lstm_planner_core.collision import path_is_free_m
-from lstm_planner_core.map_io import load_map
-from lstm_planner_core.occupancy_map import OccupancyMap
 from nav_msgs.msg import OccupancyGrid, Path as PathMsg
 from rclpy.node import Node
 
+from lstm_planner_core.collision import path_is_free_m
+from lstm_planner_core.map_io import load_map
+from lstm_planner_core.occupancy_map import OccupancyMap
 from lstm_planner_ros import conversions as conv
 from lstm_planner_ros.cli_common import print_path, split_argv, write_json, xy_arg
-from lstm_planner_ros.harness import (NodeProcess, RosoutWatcher, installed_executable,
-                                      spin_until, write_tiny_model)
-from lstm_planner_ros.parameters import (default_model_path, default_values,
-                                         models_share_dir, planner_settings_from_values,
-                                         share_dir)
+from lstm_planner_ros.harness import (
+    NodeProcess,
+    RosoutWatcher,
+    installed_executable,
+    spin_until,
+    write_tiny_model,
+)
+from lstm_planner_ros.parameters import (
+    default_model_path,
+    default_values,
+    models_share_dir,
+    planner_settings_from_values,
+    share_dir,
+)
 from lstm_planner_ros.qos import MAP_QOS, PLAN_QOS, POSE_QOS
 from lstm_planner_ros.send_goal import draw_png
 

@@ -16,12 +16,12 @@ import time
 from collections.abc import Sequence
 
 import rclpy
-from lstm_planner_core.map_io import load_map
-from lstm_planner_core.occupancy_map import MapError, OccupancyMap
 from nav_msgs.msg import OccupancyGrid
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
+from lstm_planner_core.map_io import load_map
+from lstm_planner_core.occupancy_map import MapError, OccupancyMap
 from lstm_planner_ros import conversions as conv
 from lstm_planner_ros.cli_common import run_command
 from lstm_planner_ros.qos import MAP_QOS

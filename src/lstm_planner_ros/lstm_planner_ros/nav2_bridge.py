@@ -26,6 +26,12 @@ from typing import Any
 
 import numpy as np
 from geometry_msgs.msg import PoseWithCovarianceStamped
+from nav_msgs.msg import OccupancyGrid, Path
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.timer import Timer
+
 from lstm_planner_core.costmap import lethal_cells, obstacle_cells, planning_map_from_costmap
 from lstm_planner_core.occupancy_map import BlockingConfig, OccupancyMap
 from lstm_planner_core.planner import LearnedPlanner, PlannerConfig
@@ -33,16 +39,14 @@ from lstm_planner_core.planner_types import PlanResult, PlanStatus
 from lstm_planner_core.replanning import ActivePath, ReplanDecision, ReplanPolicy
 from lstm_planner_core.start_escape import EscapedPlan, plan_with_escape
 from lstm_planner_msgs.srv import PlanPath
-from nav_msgs.msg import OccupancyGrid, Path
-from rcl_interfaces.msg import SetParametersResult
-from rclpy.node import Node
-from rclpy.parameter import Parameter
-from rclpy.timer import Timer
-
 from lstm_planner_ros import conversions as conv
 from lstm_planner_ros.nav2_action import ComputePathToPoseServer, Nav2Answer
-from lstm_planner_ros.nav2_params import (NAV2_PARAMETERS, Nav2Settings, nav2_default_values,
-                                          nav2_settings_from_values)
+from lstm_planner_ros.nav2_params import (
+    NAV2_PARAMETERS,
+    Nav2Settings,
+    nav2_default_values,
+    nav2_settings_from_values,
+)
 from lstm_planner_ros.qos import MAP_QOS, ROBOT_POSE_QOS
 
 # plan(occupancy, start_m, goal_m, allow_repair) -> PlanResult: the node's one planner.

@@ -11,12 +11,12 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
+from rcl_interfaces.msg import ParameterType
+
 from lstm_planner_core.costmap import INSCRIBED_COST, LETHAL_COST, CostmapConfig
 from lstm_planner_core.replanning import ReplanConfig
 from lstm_planner_core.start_escape import EscapeConfig
 from lstm_planner_core.symmetric_recall import MAX_ATTEMPTS
-from rcl_interfaces.msg import ParameterType
-
 from lstm_planner_ros.parameters import ParameterSpec, finite_value
 
 # Nav2's default behaviour trees ask for this planner_id.

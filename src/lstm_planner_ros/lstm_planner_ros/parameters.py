@@ -16,14 +16,13 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
+
 from lstm_planner_core.map_limits import MapLimits
 from lstm_planner_core.models import MODELS_PACKAGE, choose_model
 from lstm_planner_core.occupancy_map import BlockingConfig
 from lstm_planner_core.planner import PlannerConfig
 from lstm_planner_core.symmetric_recall import MAX_ATTEMPTS
-from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
-                                ParameterType)
-
 from lstm_planner_ros.plan_service import DEFAULT_MAX_QUEUED
 
 PACKAGE = "lstm_planner_ros"
@@ -155,8 +154,7 @@ def share_dir(package: str = PACKAGE) -> Path | None:
     """``package``'s installed share directory (default: this one's), or None when ament_index
     does not know it."""
     try:
-        from ament_index_python.packages import (PackageNotFoundError,
-                                                 get_package_share_directory)
+        from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
     except ImportError:
         return None
     try:

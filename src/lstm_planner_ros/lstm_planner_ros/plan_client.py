@@ -14,10 +14,10 @@ import argparse
 import sys
 from collections.abc import Sequence
 
-from lstm_planner_core.map_io import load_map
-from lstm_planner_msgs.srv import PlanPath
 from rclpy.node import Node
 
+from lstm_planner_core.map_io import load_map
+from lstm_planner_msgs.srv import PlanPath
 from lstm_planner_ros import conversions as conv
 from lstm_planner_ros.cli_common import print_path, run_command, spin_until, write_json, xy_arg
 

@@ -31,26 +31,33 @@ from typing import Any
 import numpy as np
 import rclpy
 from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped
+from nav_msgs.msg import OccupancyGrid, Path
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.callback_groups import ReentrantCallbackGroup
+from rclpy.exceptions import (
+    InvalidParameterTypeException,
+    InvalidParameterValueException,
+    ParameterException,
+)
+from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+
 from lstm_planner_core.occupancy_map import OccupancyMap
 from lstm_planner_core.planner import LearnedPlanner, ModelLoadError, PlannerConfig
 from lstm_planner_core.planner_types import PlanResult, PlanStatus
 from lstm_planner_core.start_escape import EscapedPlan
 from lstm_planner_msgs.srv import PlanPath
-from nav_msgs.msg import OccupancyGrid, Path
-from rcl_interfaces.msg import SetParametersResult
-from rclpy.exceptions import (InvalidParameterTypeException, InvalidParameterValueException,
-                              ParameterException)
-from rclpy.callback_groups import ReentrantCallbackGroup
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
-from rclpy.node import Node
-from rclpy.parameter import Parameter
-
 from lstm_planner_ros import conversions as conv
 from lstm_planner_ros.nav2_bridge import Nav2Bridge
 from lstm_planner_ros.nav2_params import NAV2_PARAMETERS
-from lstm_planner_ros.parameters import (PLANNER_PARAMETERS, PlannerNodeSettings,
-                                         default_values, model_load_hint,
-                                         planner_settings_from_values)
+from lstm_planner_ros.parameters import (
+    PLANNER_PARAMETERS,
+    PlannerNodeSettings,
+    default_values,
+    model_load_hint,
+    planner_settings_from_values,
+)
 from lstm_planner_ros.plan_service import SPARE_THREADS, Admission, PlanWorker
 from lstm_planner_ros.qos import GOAL_QOS, MAP_QOS, PLAN_QOS, POSE_QOS, SERVICE_QOS
 from lstm_planner_ros.spinning import spin_until_shutdown

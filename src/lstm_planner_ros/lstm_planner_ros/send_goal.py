@@ -21,13 +21,13 @@ from collections.abc import Sequence
 
 import numpy as np
 from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped
-from lstm_planner_core.occupancy_map import OccupancyMap
-from lstm_planner_core.plotting import draw_occupancy, pyplot, save_figure
 from nav_msgs.msg import OccupancyGrid, Path
 from rcl_interfaces.msg import Log
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 
+from lstm_planner_core.occupancy_map import OccupancyMap
+from lstm_planner_core.plotting import draw_occupancy, pyplot, save_figure
 from lstm_planner_ros import conversions as conv
 from lstm_planner_ros.cli_common import print_path, run_command, spin_until, write_json, xy_arg
 from lstm_planner_ros.qos import MAP_QOS, PLAN_QOS, POSE_QOS

@@ -24,11 +24,11 @@ from typing import Any
 
 import rclpy
 from geometry_msgs.msg import PoseStamped
-from lstm_planner_msgs.srv import PlanPath
 from nav_msgs.msg import Path as PathMsg
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
+from lstm_planner_msgs.srv import PlanPath
 from lstm_planner_ros import conversions as conv
 from lstm_planner_ros.cli_common import spin_until
 from lstm_planner_ros.qos import PLAN_QOS, SERVICE_QOS
