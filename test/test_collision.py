@@ -3,8 +3,12 @@
 import numpy as np
 import pytest
 
-from lstm_planner_core.collision import (path_is_free_m, points_blocked, polyline_blocked,
-                                         segments_blocked)
+from lstm_planner_core.collision import (
+    path_is_free_m,
+    points_blocked,
+    polyline_blocked,
+    segments_blocked,
+)
 from lstm_planner_core.occupancy_map import OccupancyMap
 
 

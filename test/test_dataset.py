@@ -13,10 +13,19 @@ import numpy as np
 import pytest
 
 from lstm_planner_core.collision import path_is_free_m
-from lstm_planner_core.dataset import (MANIFEST_NAME, DatasetConfig, DatasetError,
-                                       build_dataset, load_dataset, manifest_hash, mode_filter,
-                                       resample_keep_vertices, resample_path, sample_pairs,
-                                       shard_name)
+from lstm_planner_core.dataset import (
+    MANIFEST_NAME,
+    DatasetConfig,
+    DatasetError,
+    build_dataset,
+    load_dataset,
+    manifest_hash,
+    mode_filter,
+    resample_keep_vertices,
+    resample_path,
+    sample_pairs,
+    shard_name,
+)
 from lstm_planner_core.environments import GOAL_REGION, START_REGION
 from lstm_planner_core.expert import ExpertConfig, Teacher
 from lstm_planner_core.map_io import load_map

@@ -13,8 +13,13 @@ import pytest
 import ray
 from ray.cluster_utils import Cluster
 
-from lstm_planner_core.dataset import (MANIFEST_NAME, DatasetConfig, build_dataset, load_dataset,
-                                       shard_name)
+from lstm_planner_core.dataset import (
+    MANIFEST_NAME,
+    DatasetConfig,
+    build_dataset,
+    load_dataset,
+    shard_name,
+)
 from lstm_planner_core.dataset_ray import BuildBackend
 
 ROOT = Path(__file__).resolve().parents[1]

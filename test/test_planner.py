@@ -16,8 +16,13 @@ import pytest
 from lstm_planner_core.collision import path_is_free_m
 from lstm_planner_core.map_io import load_map
 from lstm_planner_core.occupancy_map import BlockingConfig, OccupancyMap
-from lstm_planner_core.planner import (LearnedPlanner, MapContext, ModelLoadError,
-                                       PlannerConfig, PlannerConfigError)
+from lstm_planner_core.planner import (
+    LearnedPlanner,
+    MapContext,
+    ModelLoadError,
+    PlannerConfig,
+    PlannerConfigError,
+)
 from lstm_planner_core.planner_types import PathSource, PlanResult, PlanStatus
 
 RES = 0.02
@@ -393,8 +398,13 @@ def tiny_model_dir(tmp_path_factory: pytest.TempPathFactory, request) -> Path:
     local view (a 5 x 5 patch)."""
     import torch
 
-    from lstm_planner_core.checkpoint import (MODEL_FILE, Provenance, cae_checkpoint_dict,
-                                              lstm_checkpoint_dict, save_checkpoint)
+    from lstm_planner_core.checkpoint import (
+        MODEL_FILE,
+        Provenance,
+        cae_checkpoint_dict,
+        lstm_checkpoint_dict,
+        save_checkpoint,
+    )
     from lstm_planner_core.networks import CAE, CAEConfig, PathLSTM, PathLSTMConfig
     torch.manual_seed(0)
     cae = CAE(CAEConfig())

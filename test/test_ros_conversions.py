@@ -9,11 +9,11 @@ import numpy as np
 import pytest
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped
+from nav_msgs.msg import OccupancyGrid
+
 from lstm_planner_core.occupancy_map import OccupancyMap
 from lstm_planner_core.planner_types import PathSource, PlanResult, PlanStatus
 from lstm_planner_msgs.srv import PlanPath
-from nav_msgs.msg import OccupancyGrid
-
 from lstm_planner_ros import conversions as conv
 from lstm_planner_ros.conversions import ConversionError
 

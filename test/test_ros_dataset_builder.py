@@ -15,12 +15,12 @@ import numpy as np
 import pytest
 import rclpy
 from action_msgs.msg import GoalStatus
-from lstm_planner_core.occupancy_map import OccupancyMap
-from lstm_planner_msgs.action import BuildDataset
 from nav_msgs.msg import OccupancyGrid
 from rclpy.action import ActionClient
 from rclpy.node import Node
 
+from lstm_planner_core.occupancy_map import OccupancyMap
+from lstm_planner_msgs.action import BuildDataset
 from lstm_planner_ros import conversions as conv
 from lstm_planner_ros.harness import NodeProcess, installed_executable, spin_until
 from lstm_planner_ros.qos import MAP_QOS

@@ -12,11 +12,11 @@ from pathlib import Path
 import pytest
 import rclpy
 from action_msgs.msg import GoalStatus
-from lstm_planner_core.dataset import build_dataset
-from lstm_planner_msgs.action import BuildDataset
 from rclpy.action import ActionClient
 from rclpy.node import Node
 
+from lstm_planner_core.dataset import build_dataset
+from lstm_planner_msgs.action import BuildDataset
 from lstm_planner_ros import conversions as conv
 from lstm_planner_ros.harness import NodeProcess, installed_executable, spin_until
 

@@ -21,23 +21,28 @@ import pytest
 import rclpy
 from action_msgs.msg import GoalStatus
 from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped
+from nav_msgs.msg import OccupancyGrid, Path as PathMsg
+from rcl_interfaces.msg import Parameter as ParameterMsg, ParameterType, ParameterValue
+from rcl_interfaces.srv import SetParameters
+from rclpy.action import ActionClient
+from rclpy.node import Node
+from test_nav2_core import inflated_costmap
+
 from lstm_planner_core.collision import path_is_free_m
 from lstm_planner_core.costmap import CostmapConfig, planning_map_from_costmap
 from lstm_planner_core.occupancy_map import BlockingConfig, OccupancyMap
 from lstm_planner_msgs.srv import PlanPath
-from nav_msgs.msg import OccupancyGrid, Path as PathMsg
-from rcl_interfaces.msg import Parameter as ParameterMsg
-from rcl_interfaces.msg import ParameterType, ParameterValue
-from rcl_interfaces.srv import SetParameters
-from rclpy.action import ActionClient
-from rclpy.node import Node
+from lstm_planner_ros import conversions as conv
+from lstm_planner_ros.harness import (
+    NodeProcess,
+    RosoutWatcher,
+    installed_executable,
+    spin_until,
+    write_tiny_model,
+)
+from lstm_planner_ros.qos import MAP_QOS, PLAN_QOS, POSE_QOS, ROBOT_POSE_QOS
 
 import nav2_workspace
-from lstm_planner_ros import conversions as conv
-from lstm_planner_ros.harness import (NodeProcess, RosoutWatcher, installed_executable,
-                                      spin_until, write_tiny_model)
-from lstm_planner_ros.qos import MAP_QOS, PLAN_QOS, POSE_QOS, ROBOT_POSE_QOS
-from test_nav2_core import inflated_costmap
 
 ROOT = Path(__file__).resolve().parents[1]
 INSTALL = ROOT / "install"

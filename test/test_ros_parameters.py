@@ -6,12 +6,20 @@ from pathlib import Path
 
 import pytest
 import yaml
-from lstm_planner_core.planner import PlannerConfig
 
-from lstm_planner_ros.nav2_params import (NAV2_PARAMETERS, Nav2Settings, nav2_default_values,
-                                          nav2_settings_from_values)
-from lstm_planner_ros.parameters import (PLANNER_PARAMETERS, default_model_path,
-                                         default_values, planner_settings_from_values)
+from lstm_planner_core.planner import PlannerConfig
+from lstm_planner_ros.nav2_params import (
+    NAV2_PARAMETERS,
+    Nav2Settings,
+    nav2_default_values,
+    nav2_settings_from_values,
+)
+from lstm_planner_ros.parameters import (
+    PLANNER_PARAMETERS,
+    default_model_path,
+    default_values,
+    planner_settings_from_values,
+)
 
 YAML = Path(__file__).resolve().parents[1] / "src" / "lstm_planner_ros" / "config" / \
     "planner.yaml"
@@ -81,7 +89,6 @@ def test_default_model_is_general_only_once_it_beats_paper(tmp_path, monkeypatch
     import json
 
     from lstm_planner_core.checkpoint import MODEL_FILE as CORE_MODEL_FILE
-
     from lstm_planner_ros import parameters
     assert parameters.MODEL_FILE == CORE_MODEL_FILE
     share = tmp_path / "share"

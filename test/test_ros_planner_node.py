@@ -16,18 +16,22 @@ import numpy as np
 import pytest
 import rclpy
 from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped
-from lstm_planner_core.collision import path_is_free_m
-from lstm_planner_core.occupancy_map import BlockingConfig, OccupancyMap
-from lstm_planner_msgs.srv import PlanPath
 from nav_msgs.msg import OccupancyGrid, Path as PathMsg
-from rcl_interfaces.msg import Parameter as ParameterMsg
-from rcl_interfaces.msg import ParameterType, ParameterValue
+from rcl_interfaces.msg import Parameter as ParameterMsg, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
 from rclpy.node import Node
 
+from lstm_planner_core.collision import path_is_free_m
+from lstm_planner_core.occupancy_map import BlockingConfig, OccupancyMap
+from lstm_planner_msgs.srv import PlanPath
 from lstm_planner_ros import conversions as conv
-from lstm_planner_ros.harness import (NodeProcess, RosoutWatcher, installed_executable,
-                                      spin_until, write_tiny_model)
+from lstm_planner_ros.harness import (
+    NodeProcess,
+    RosoutWatcher,
+    installed_executable,
+    spin_until,
+    write_tiny_model,
+)
 from lstm_planner_ros.qos import MAP_QOS, PLAN_QOS, POSE_QOS
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -9,21 +9,48 @@ import numpy as np
 import pytest
 import torch
 
-from lstm_fixtures import (TINY_RESIDUAL, FakeMapSamples, fake_samples, overfit_one_batch,
-                           tiny_cae_checkpoint, tiny_cae_model, tiny_config)
 from lstm_planner_core import cli
-from lstm_planner_core.checkpoint import (CheckpointError, cae_checkpoint_dict, load_model,
-                                          read_checkpoint, save_checkpoint)
+from lstm_planner_core.checkpoint import (
+    CheckpointError,
+    cae_checkpoint_dict,
+    load_model,
+    read_checkpoint,
+    save_checkpoint,
+)
 from lstm_planner_core.collision import segments_blocked
 from lstm_planner_core.dataset import DatasetConfig, build_dataset, manifest_hash
-from lstm_planner_core.environments import (GOAL_REGION, START_REGION, Box,
-                                            environment_from_obstacles, generate_environment)
+from lstm_planner_core.environments import (
+    GOAL_REGION,
+    START_REGION,
+    Box,
+    environment_from_obstacles,
+    generate_environment,
+)
 from lstm_planner_core.expert import ExpertConfig, Teacher
 from lstm_planner_core.networks import CAE, CAEConfig, ConfigError, PathLSTM
-from lstm_planner_core.training import (CAETrainConfig, LSTMTrainConfig, _collision_term,
-                                        clearance_field, load_recipe, lstm_loss, mirror_image,
-                                        mirror_points, prepare_lstm_data, train_cae,
-                                        train_lstm)
+from lstm_planner_core.training import (
+    CAETrainConfig,
+    LSTMTrainConfig,
+    _collision_term,
+    clearance_field,
+    load_recipe,
+    lstm_loss,
+    mirror_image,
+    mirror_points,
+    prepare_lstm_data,
+    train_cae,
+    train_lstm,
+)
+
+from lstm_fixtures import (
+    TINY_RESIDUAL,
+    FakeMapSamples,
+    fake_samples,
+    overfit_one_batch,
+    tiny_cae_checkpoint,
+    tiny_cae_model,
+    tiny_config,
+)
 
 torch.set_num_threads(1)
 

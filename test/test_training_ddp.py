@@ -9,17 +9,18 @@ import sys
 import time
 from pathlib import Path
 
+import ddp_child
 import pytest
 import torch
 
-import ddp_child
-from lstm_fixtures import tiny_cae_checkpoint
 from lstm_planner_core.checkpoint import read_checkpoint, save_checkpoint
 from lstm_planner_core.dataset import DatasetConfig, build_dataset, load_dataset
 from lstm_planner_core.environments import Box, environment_from_obstacles
 from lstm_planner_core.expert import ExpertConfig, Teacher
 from lstm_planner_core.training import load_recipe, train_lstm
 from lstm_planner_core.training_ddp import DistributedError, init_from_env
+
+from lstm_fixtures import tiny_cae_checkpoint
 
 ROOT = Path(__file__).resolve().parents[1]
 TEST = Path(__file__).resolve().parent

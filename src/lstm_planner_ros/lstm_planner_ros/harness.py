@@ -13,12 +13,10 @@ from __future__ import annotations
 import os
 import signal
 import subprocess
-import time
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from pathlib import Path
 from typing import IO
 
-import rclpy
 from rcl_interfaces.msg import Log
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
@@ -126,8 +124,14 @@ class RosoutWatcher:
 def write_tiny_model(model_dir: Path, seed: int = 0) -> Path:
     """Save an untrained tiny CAE + LSTM as a model directory (``model_dir/model.pt``)."""
     import torch
-    from lstm_planner_core.checkpoint import (MODEL_FILE, Provenance, cae_checkpoint_dict,
-                                              lstm_checkpoint_dict, save_checkpoint)
+
+    from lstm_planner_core.checkpoint import (
+        MODEL_FILE,
+        Provenance,
+        cae_checkpoint_dict,
+        lstm_checkpoint_dict,
+        save_checkpoint,
+    )
     from lstm_planner_core.networks import CAE, CAEConfig, PathLSTM, PathLSTMConfig
 
     torch.manual_seed(seed)
