@@ -137,10 +137,10 @@ def benchmark_map(planner: LearnedPlanner, name: str, occ: OccupancyMap, queries
         times.append(time.perf_counter() - t0)
         if i < config.ompl_queries:
             t0 = time.perf_counter()
-            r = expert.plan(queries.starts_m[i], queries.goals_m[i], seed=i)
+            expert_result = expert.plan(queries.starts_m[i], queries.goals_m[i], seed=i)
             ompl_times.append(time.perf_counter() - t0)
-            ompl_ok.append(r.ok and not polyline_blocked(
-                blocked, occ.world_to_cell(r.path_m)).any())
+            ompl_ok.append(expert_result.ok and not polyline_blocked(
+                blocked, occ.world_to_cell(expert_result.path_m)).any())
         if astar is not None:
             t0 = time.perf_counter()
             astar(weights, (int(s_cells[i, 1]), int(s_cells[i, 0])),

@@ -21,6 +21,7 @@ import os
 import subprocess
 import sys
 from pathlib import Path
+from typing import TypeVar
 
 import yaml
 
@@ -90,8 +91,11 @@ def _recipe(args: argparse.Namespace) -> TrainingRecipe:
     return load_recipe(args.config)
 
 
-def _overrides(config: CAETrainConfig | LSTMTrainConfig, args: argparse.Namespace,
-               extra: dict | None = None) -> CAETrainConfig | LSTMTrainConfig:
+_Config = TypeVar("_Config", CAETrainConfig, LSTMTrainConfig)
+
+
+def _overrides(config: _Config, args: argparse.Namespace, extra: dict | None = None
+               ) -> _Config:
     changes = {k: v for k, v in {"epochs": args.epochs, "seed": args.seed,
                                  "num_threads": args.threads, **(extra or {})}.items()
                if v is not None}
@@ -173,8 +177,9 @@ def run_lstm(args: argparse.Namespace) -> int:
     if writer:
         _write_recipe(args.out, "lstm", config)
     train = train_lstm_ddp if distributed else train_lstm
-    result = train(samples, cae if cae is not None else {}, config, args.out,
-                   resume=args.resume, data_manifest=data_manifest,
+    # MapSamplesLike declares settable attributes; MapSamples is frozen (read-only ones).
+    result = train(samples, cae if cae is not None else {}, config,  # type: ignore[arg-type]
+                   args.out, resume=args.resume, data_manifest=data_manifest,
                    progress=not args.no_progress, init=args.init)
     if not writer:
         return 0

@@ -14,6 +14,8 @@ All inputs here are in continuous *cell* coordinates ``(col, row)``; use
 
 from __future__ import annotations
 
+from typing import cast
+
 import numpy as np
 
 from lstm_planner_core.occupancy_map import BlockingConfig, OccupancyMap
@@ -72,7 +74,7 @@ def points_blocked(blocked: np.ndarray, pts_cell: np.ndarray) -> np.ndarray:
     Non-finite points and points outside the grid count as blocked.
     """
     pts = np.asarray(pts_cell, dtype=np.float64).reshape(-1, 2)
-    bad = ~np.isfinite(pts).all(axis=1)
+    bad = ~cast(np.ndarray, np.isfinite(pts).all(axis=1))     # an array: reduced over an axis
     safe = np.where(bad[:, None], 0.5, pts)
     return _closed_cells_blocked(blocked, safe) | bad
 
@@ -154,7 +156,7 @@ def _segments_blocked_chunk(blocked: np.ndarray, p0: np.ndarray, p1: np.ndarray,
     t_mid = 0.5 * (t_all[:, :-1] + t_all[:, 1:])
     samples = np.concatenate([t_all, t_mid], axis=1)
     pts = p0[:, None, :] + samples[..., None] * d[:, None, :]
-    return _closed_cells_blocked(blocked, pts).any(axis=1)
+    return cast(np.ndarray, _closed_cells_blocked(blocked, pts).any(axis=1))
 
 
 def polyline_blocked(blocked: np.ndarray, path_cell: np.ndarray) -> np.ndarray:

@@ -159,7 +159,8 @@ def environment_preset(name: str, **overrides: Any) -> EnvironmentConfig:
     if name not in ENVIRONMENT_PRESETS:
         raise ValueError(f"unknown environment preset {name!r}; "
                          f"known: {sorted(ENVIRONMENT_PRESETS)}")
-    values = {k: tuple(v) if isinstance(v, list) else v for k, v in overrides.items()}
+    values: dict[str, Any] = {k: tuple(v) if isinstance(v, list) else v
+                              for k, v in overrides.items()}
     try:
         return replace(ENVIRONMENT_PRESETS[name], **values)
     except TypeError as exc:

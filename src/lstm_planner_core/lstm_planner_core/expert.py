@@ -469,8 +469,10 @@ class ExpertPlanner:
         cells[:, 1] = np.clip(cells[:, 1], 0, occ.height_cells - 1)
         source = int(cells[0, 1] * cols + cells[0, 0])
         target = int(cells[1, 1] * cols + cells[1, 0])
-        _, pred = csgraph.dijkstra(self._grid_graph(), directed=False, indices=source,
-                                   return_predecessors=True)
+        # scipy takes one source index as an int; scipy-stubs' dijkstra overloads list arrays
+        # only (shortest_path's take both).
+        _, pred = csgraph.dijkstra(  # type: ignore[call-overload]
+            self._grid_graph(), directed=False, indices=source, return_predecessors=True)
         if target != source and pred[target] < 0:
             return _EMPTY_PATH, ExpertStatus.NO_SOLUTION, "no route on the grid graph"
         chain = [target]

@@ -31,6 +31,7 @@ import threading
 import time
 import weakref
 from dataclasses import dataclass
+from typing import cast
 
 import numpy as np
 from scipy import ndimage
@@ -91,6 +92,7 @@ class GridSearch:
         self._lock = threading.Lock()
         labels, _ = ndimage.label(~mask)          # 4-connectivity: the rule's connectivity
         self._labels = labels.astype(np.int32, copy=False)
+        # Exactly one of the kernel (_lib, _handle) and the Python search (_python) is set.
         self._lib: ctypes.CDLL | None = None
         self._handle: int | None = None
         self._python: _PythonSearch | None = None
@@ -149,7 +151,7 @@ class GridSearch:
         with self._lock:
             if self._python is not None:
                 return self._python.plan(sx, sy, gx, gy, time_limit_s)
-            lib = self._lib
+            lib = cast(ctypes.CDLL, self._lib)
             n = lib.lp_search_plan(self._handle, sx, sy, gx, gy, time_limit_s,
                                    int(self.method))
             expanded = int(lib.lp_search_expanded(self._handle))
@@ -183,7 +185,7 @@ class GridSearch:
         sa, sb = np.ascontiguousarray(a[rows]), np.ascontiguousarray(b[rows])
         counts = np.empty(rows.size, dtype=np.int64)
         expanded = np.empty(rows.size, dtype=np.int64)
-        lib = self._lib
+        lib = cast(ctypes.CDLL, self._lib)
         with self._lock:
             total = lib.lp_search_plan_many(self._handle, rows.size, sa.ctypes.data,
                                             sb.ctypes.data, time_limit_s, int(self.method),
@@ -212,8 +214,8 @@ class GridSearch:
             if self._python is not None:
                 return self._python.pull(pts)
             keep = np.empty(pts.shape[0], dtype=np.int64)
-            m = self._lib.lp_search_pull(self._handle, pts.shape[0], pts.ctypes.data,
-                                         keep.ctypes.data)
+            m = cast(ctypes.CDLL, self._lib).lp_search_pull(self._handle, pts.shape[0],
+                                                            pts.ctypes.data, keep.ctypes.data)
             return keep[:m]
 
     def segment_blocked(self, x0: float, y0: float, x1: float, y1: float) -> bool:
@@ -222,7 +224,8 @@ class GridSearch:
         if self._python is not None:
             return self._python.segment_blocked(x0, y0, x1, y1)
         with self._lock:
-            return bool(self._lib.lp_search_segment_blocked(self._handle, x0, y0, x1, y1))
+            return bool(cast(ctypes.CDLL, self._lib).lp_search_segment_blocked(
+                self._handle, x0, y0, x1, y1))
 
     def segments_blocked(self, starts_cell: np.ndarray, ends_cell: np.ndarray) -> np.ndarray:
         """Bool ``[N]``: the pulling's conservative check of segments ``[N, 2] -> [N, 2]``."""
@@ -233,8 +236,8 @@ class GridSearch:
                              for p, q in zip(a.tolist(), b.tolist())], dtype=bool)
         out = np.empty(a.shape[0], dtype=np.uint8)
         with self._lock:
-            self._lib.lp_search_segments_blocked(self._handle, a.shape[0], a.ctypes.data,
-                                                 b.ctypes.data, out.ctypes.data)
+            cast(ctypes.CDLL, self._lib).lp_search_segments_blocked(
+                self._handle, a.shape[0], a.ctypes.data, b.ctypes.data, out.ctypes.data)
         return out.view(bool)
 
 

@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import zlib
 from dataclasses import asdict, dataclass
-from typing import Any, Callable, Union
+from typing import Any, Callable, Union, cast
 
 import numpy as np
 
@@ -170,7 +170,8 @@ def _family(name: str) -> _Family:
 
 def _size(size_cells: int | tuple[int, int]) -> tuple[int, int]:
     """``(width, height)`` of a size argument, validated."""
-    sides = (size_cells, size_cells) if np.isscalar(size_cells) else tuple(size_cells)
+    sides = ((size_cells, size_cells) if np.isscalar(size_cells)
+             else tuple(cast(tuple[int, int], size_cells)))
     if len(sides) != 2:
         raise MapFamilyError(f"size_cells must be N or (width, height), got {size_cells!r}")
     out = []

@@ -154,6 +154,8 @@ def draw_corridors(rng: np.random.Generator, shape: tuple[int, int], resolution_
                      (xs[bi] + w)[carved])
     # Side rooms: one per block (between two corridor lines each way), inset by a wall, with a
     # door strip through that wall onto a carved corridor on one of its sides.
+    bx: np.ndarray
+    by: np.ndarray
     bx, by = np.meshgrid(np.arange(nx - 1), np.arange(ny - 1))
     bx, by = bx.ravel(), by.ravel()
     lo_c, hi_c = xs[bx] + width + wall, xs[bx + 1] - wall

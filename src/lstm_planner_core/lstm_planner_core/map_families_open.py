@@ -132,6 +132,8 @@ def draw_city(rng: np.random.Generator, shape: tuple[int, int], resolution_m: fl
     ys = np.arange(rows, dtype=np.float32)[:, None]
     xs = np.arange(cols, dtype=np.float32)[None, :]
     # Row chunks keep the temporaries in cache; the work per cell is a few float operations.
+    y: np.ndarray       # float32 rows and columns, float64 where warped
+    x: np.ndarray
     for r0 in range(0, rows, _CHUNK_ROWS):
         r1 = min(rows, r0 + _CHUNK_ROWS)
         y, x = ys[r0:r1], xs

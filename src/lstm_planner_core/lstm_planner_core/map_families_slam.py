@@ -10,6 +10,7 @@ wall cells missing (glass, returns lost), isolated speckles, unobserved patches 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any, Callable
 
 import numpy as np
 from scipy import ndimage
@@ -99,8 +100,9 @@ def draw_slam(rng: np.random.Generator, shape: tuple[int, int], resolution_m: fl
     margin = (rng.uniform(*config.margin, size=2) * np.array([rows, cols])).astype(np.int64)
     inner = (rows - 2 * int(margin[0]), cols - 2 * int(margin[1]))
     base = config.bases[int(rng.integers(len(config.bases)))]
-    draw = {"rooms": (draw_rooms, config.rooms), "corridors": (draw_corridors, config.corridors),
-            "warehouse": (draw_warehouse, config.warehouse), "cave": (draw_cave, config.cave)}
+    draw: dict[str, tuple[Callable[..., np.ndarray], Any]] = {
+        "rooms": (draw_rooms, config.rooms), "corridors": (draw_corridors, config.corridors),
+        "warehouse": (draw_warehouse, config.warehouse), "cave": (draw_cave, config.cave)}
     function, base_config = draw[base]
     blocked = np.ones(shape, dtype=bool)
     blocked[margin[0]:margin[0] + inner[0], margin[1]:margin[1] + inner[1]] = function(

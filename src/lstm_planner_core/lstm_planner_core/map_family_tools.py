@@ -46,7 +46,7 @@ def log_uniform(rng: np.random.Generator, bounds: tuple[float, float]) -> float:
     return float(np.exp(rng.uniform(np.log(low), np.log(high))))
 
 
-def metres_to_cells(length_m: float, resolution_m: float, low: int, high: int) -> int:
+def metres_to_cells(length_m: float, resolution_m: float, low: int, high: float) -> int:
     """``length_m`` in whole cells, clamped to ``[low, max(low, high)]``."""
     return int(np.clip(round(length_m / resolution_m), low, max(low, high)))
 
@@ -71,7 +71,7 @@ def rect_mask(shape: tuple[int, int], r0: np.ndarray, c0: np.ndarray, r1: np.nda
             mask[a:c, b:d] = True
         return mask
     width = cols + 1
-    diff = np.zeros((rows + 1) * width, dtype=np.int16)  # values bounded by the overlap
+    diff: np.ndarray = np.zeros((rows + 1) * width, dtype=np.int16)  # bounded by the overlap
     np.add.at(diff, np.concatenate([r0 * width + c0, r1 * width + c1]), 1)
     np.add.at(diff, np.concatenate([r0 * width + c1, r1 * width + c0]), -1)
     diff = diff.reshape(rows + 1, width)

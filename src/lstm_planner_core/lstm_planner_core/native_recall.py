@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import ctypes
 from concurrent.futures import ThreadPoolExecutor
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, cast
 
 import numpy as np
 
@@ -91,9 +91,7 @@ class NativeEngine:
         self._stride = -(-4 * h // _CHUNK) * _CHUNK
         pad = self._stride - 4 * h
 
-        def f32(a: np.ndarray | None, cols_pad: int = 0) -> np.ndarray | None:
-            if a is None:
-                return None
+        def f32(a: np.ndarray, cols_pad: int = 0) -> np.ndarray:
             a = np.asarray(a, dtype=np.float32)
             if cols_pad:
                 a = np.pad(a, [(0, 0)] * (a.ndim - 1) + [(0, cols_pad)])
@@ -102,7 +100,7 @@ class NativeEngine:
         # Kept as attributes: the structure holds raw pointers into them.
         self._arrays = {
             "path_prev_t": f32(engine.path_prev_t), "path_goal_t": f32(engine.path_goal_t),
-            "path_b": f32(engine.path_b)}
+            "path_b": None if engine.path_b is None else f32(engine.path_b)}
         self._fused = [_packed(f32(w, pad)) for w in engine.fused_t]
 
         def layer(name: str, weight_t: np.ndarray, bias: np.ndarray | None) -> int:
@@ -145,7 +143,8 @@ class NativeEngine:
             ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """As :meth:`lstm_planner_core.recall_engine.NumpyEngine.run`."""
         b = starts.shape[0]
-        image_size = images.shape[-1] if self._engine.patch_size else 0
+        # The images and their index are set whenever the model has a local view.
+        image_size = cast(np.ndarray, images).shape[-1] if self._engine.patch_size else 0
         gc = np.asarray(gate_const, dtype=np.float32)
         if gc.shape[1] != self._stride:
             gc = np.pad(gc, [(0, 0), (0, self._stride - gc.shape[1])])
@@ -165,8 +164,9 @@ class NativeEngine:
                 gate_const=gc[lo if per_row else 0:].ctypes.data,
                 gc_stride=self._stride if per_row else 0, starts=s[lo:].ctypes.data,
                 goals=g[lo:].ctypes.data, image_size=image_size,
-                images=images.ctypes.data if image_size else None,
-                image_index=image_index[lo:].ctypes.data if image_size else None)
+                images=cast(np.ndarray, images).ctypes.data if image_size else None,
+                image_index=(cast(np.ndarray, image_index)[lo:].ctypes.data if image_size
+                             else None))
             return self._lib.lp_recall(
                 self._net_address, hi - lo, ctypes.addressof(queries), active[lo:].ctypes.data,
                 config.max_steps, config.goal_threshold ** 2, nodes[lo:].ctypes.data,

@@ -83,7 +83,8 @@ def probe_queries(context: MapContext, n: int) -> tuple[np.ndarray, np.ndarray]:
         return np.zeros((0, 2)), np.zeros((0, 2))
     rows, cols = np.nonzero((labels == int(np.argmax(counts))) & ~blocked)
     rng = np.random.default_rng(int.from_bytes(context.digest[:8], "little"))
-    starts, goals = [], []
+    starts: list[np.ndarray] = []
+    goals: list[np.ndarray] = []
     for _ in range(8):
         pick = rng.integers(0, rows.size, size=(4 * n, 2))
         cells = np.stack([cols[pick] + 0.5, rows[pick] + 0.5], axis=-1)     # [4n, 2, 2]

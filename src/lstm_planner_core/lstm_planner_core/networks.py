@@ -33,7 +33,7 @@ the node lies), other activations, other sizes.
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, fields, replace
-from typing import Any
+from typing import Any, cast
 
 import torch
 from torch import nn
@@ -384,7 +384,8 @@ class PathLSTM(nn.Module):
             # the previous node as in residual mode (the centre moves with the node, a cell at
             # a time), so training through the closed loop still sees how a node moves the
             # ones after it.
-            centre = cell_centres(prev, images.shape[-1]).to(points.dtype)
+            # (Cell mode has a local view, so its images are given.)
+            centre = cell_centres(prev, cast(torch.Tensor, images).shape[-1]).to(points.dtype)
             points = (prev + (centre - prev).detach())[:, None] + points
         return points, scores, LSTMState(h=h_new, c=c_new)
 
@@ -447,6 +448,7 @@ class PathLSTM(nn.Module):
         for k in range(steps):
             points, scores, state = self.step_hypotheses(code_feat, prev, goals, state, images,
                                                          image_index)
+            which: torch.Tensor | None
             if choose_by is not None:
                 which = nearest_hypothesis(points, choose_by[:, k])
             else:
@@ -457,10 +459,13 @@ class PathLSTM(nn.Module):
             all_scores.append(scores)
             prev = out.detach() if detach_feedback else out
             if teacher is not None:
-                prev = torch.where(teacher_mask[:, k:k + 1], teacher[:, k], prev)
+                prev = torch.where(cast(torch.Tensor, teacher_mask)[:, k:k + 1], teacher[:, k],
+                                   prev)
             if feedback_noise is not None:
                 prev = prev + feedback_noise[:, k]
-        scores_out = None if all_scores[0] is None else torch.stack(all_scores, dim=1)
+        # Every step has scores or none has (the number of hypotheses is the model's).
+        scores_out = (None if all_scores[0] is None
+                      else torch.stack(cast(list[torch.Tensor], all_scores), dim=1))
         return torch.stack(outs, dim=1), torch.stack(all_points, dim=1), scores_out
 
 

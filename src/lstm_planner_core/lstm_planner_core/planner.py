@@ -43,7 +43,7 @@ import math
 import time
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any, Sequence, cast
 
 import numpy as np
 
@@ -219,10 +219,13 @@ class LearnedPlanner:
                     for _ in range(n)]
         queries = self._validate(context, starts, goals)
         todo = [i for i, q in enumerate(queries) if q.rejection is None]
+        # The points of the accepted queries (those without a rejection have both).
+        points = {i: (cast(np.ndarray, queries[i].start_m), cast(np.ndarray, queries[i].goal_m))
+                  for i in todo}
         results: dict[int, PlanResult] = {}
         if repair and todo:
             # The straight line first: where it is free nothing is shorter.
-            direct = [np.stack([queries[i].start_m, queries[i].goal_m]) for i in todo]
+            direct = [np.stack(points[i]) for i in todo]
             # The conservative tier alone: a grazing line it refuses goes to the search.
             verdicts = context.segments_blocked_many(direct, exact=False)
             for i, path, hit in zip(todo, direct, verdicts):
@@ -231,17 +234,17 @@ class LearnedPlanner:
                                             source=PathSource.DIRECT)
             todo = [i for i in todo if i not in results]
         use_network = not repair or (bool(todo) and self._policy(context).use_network)
-        proposals = (self._propose(context, {i: (queries[i].start_m, queries[i].goal_m)
-                                             for i in todo}) if use_network else {})
+        proposals = (self._propose(context, {i: points[i] for i in todo})
+                     if use_network else {})
         # The network's free paths, pulled; the queries they do not answer go to the search,
         # all in one call of its kernel.
         network = {i: self._pulled(context, p.path_m) for i, p in proposals.items()
                    if repair and not p.collides}
         searched = [i for i in todo if repair and not self._certified(
-            network.get(i), queries[i].start_m, queries[i].goal_m)]
+            network.get(i), *points[i])]
         found = dict(zip(searched, context.search.plan_many(
-            context.to_cell(np.array([queries[i].start_m for i in searched]).reshape(-1, 2)),
-            context.to_cell(np.array([queries[i].goal_m for i in searched]).reshape(-1, 2)),
+            context.to_cell(np.array([points[i][0] for i in searched]).reshape(-1, 2)),
+            context.to_cell(np.array([points[i][1] for i in searched]).reshape(-1, 2)),
             self.config.repair_time_budget_s)))
         shared_s = (time.perf_counter() - t0) / n
         out: list[PlanResult] = []
@@ -253,7 +256,7 @@ class LearnedPlanner:
                 out.append(_with_time(results[i], shared_s))
                 continue
             t_query = time.perf_counter()
-            result = self._finish(context, query.start_m, query.goal_m, proposals.get(i),
+            result = self._finish(context, *points[i], proposals.get(i),
                                   repair, network.get(i), found.get(i), check=False)
             out.append(_with_time(result, shared_s + time.perf_counter() - t_query))
         return self._checked_many(context, out, todo)
@@ -351,7 +354,8 @@ class LearnedPlanner:
         hit = np.ones_like(inside)
         hit[inside] = context.points_blocked(points[inside])
         for k, i in enumerate(ok):
-            start_m, goal_m = queries[i].start_m, queries[i].goal_m
+            start_m = cast(np.ndarray, queries[i].start_m)     # parsed: both points are set
+            goal_m = cast(np.ndarray, queries[i].goal_m)
             if not inside[k, 0]:
                 queries[i] = _Query(None, None, PlanResult(
                     PlanStatus.START_OUTSIDE_MAP,
@@ -372,15 +376,18 @@ class LearnedPlanner:
     @staticmethod
     def _parse_many(starts: list[Any], goals: list[Any]) -> list[_Query]:
         """:meth:`_parse` of every query; well-formed ``[N, 2]`` input in one step."""
+        s_arr: np.ndarray | None
+        g_arr: np.ndarray | None
         try:
             s_arr = np.array(starts, dtype=np.float64)
             g_arr = np.array(goals, dtype=np.float64)
         except (TypeError, ValueError):
             s_arr = g_arr = None
         n = len(starts)
-        if s_arr is None or s_arr.shape != (n, 2) or g_arr.shape != (n, 2):
+        if s_arr is None or g_arr is None or s_arr.shape != (n, 2) or g_arr.shape != (n, 2):
             return [LearnedPlanner._parse(s, g) for s, g in zip(starts, goals)]
-        finite = (np.isfinite(s_arr).all(axis=1) & np.isfinite(g_arr).all(axis=1)).tolist()
+        finite: list[bool] = (np.isfinite(s_arr).all(axis=1)
+                              & np.isfinite(g_arr).all(axis=1)).tolist()
         # Rows of the fresh copies: each query owns its points.
         return [_Query(s_arr[i], g_arr[i]) if finite[i] else LearnedPlanner._parse(starts[i],
                                                                                    goals[i])

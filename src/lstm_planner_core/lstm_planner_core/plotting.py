@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 from typing import Any
 
@@ -37,7 +38,8 @@ def draw_occupancy(ax: Any, occupancy: OccupancyMap, blocked: np.ndarray | None 
               interpolation="nearest")
 
 
-def save_figure(fig: Any, path: str | Path, dpi: int = 110, **savefig_kwargs: Any) -> Path:
+def save_figure(fig: Any, path: str | os.PathLike[str], dpi: int = 110,
+                **savefig_kwargs: Any) -> Path:
     """Save ``fig`` to ``path`` (parent folders created) and close it; return the path."""
     plt = pyplot()
     out = Path(path)

@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import logging
 from dataclasses import dataclass
+from typing import cast
 
 import numpy as np
 import torch
@@ -196,7 +197,9 @@ class Recaller:
         if image is None and self.needs_image:
             raise RecallError("this model looks at the map around each node (patch_size > 0): "
                               "give the map image")
-        c = self.encode(image)[0] if code is None else np.asarray(code, dtype=np.float32)
+        # Without a code the image is set (checked above).
+        c = (self.encode(cast(np.ndarray, image))[0] if code is None
+             else np.asarray(code, dtype=np.float32))
         if c.shape != (self.model.lstm.config.code_size,):
             raise RecallError(f"code must be [{self.model.lstm.config.code_size}], "
                               f"got {c.shape}")
@@ -303,7 +306,7 @@ class Recaller:
         unique = {id(c): c for c in contexts}
         if any(c.image is None for c in unique.values()):
             raise RecallError("a context without its map image (made for another model?)")
-        images = np.stack([unique[k].image for k in slots])
+        images = np.stack([cast(np.ndarray, unique[k].image) for k in slots])
         return view_inputs(images, index if len(contexts) == n else None, n)
 
     def _finish(self, nodes: np.ndarray, steps: np.ndarray, reached: np.ndarray,

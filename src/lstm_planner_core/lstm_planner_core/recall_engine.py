@@ -8,13 +8,14 @@ once (transposed, gate-permuted, fused) with the recall steps in numpy.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import cast
 
 import numpy as np
 import torch
 
 from lstm_planner_core.networks import PathLSTM
 
-DTYPES = {"float32": np.float32, "float64": np.float64}
+DTYPES: dict[str, type[np.floating]] = {"float32": np.float32, "float64": np.float64}
 _ENGINES = ("auto", "numpy", "native")
 
 
@@ -88,7 +89,7 @@ def _act(name: str):
 class NumpyEngine:
     """The path LSTM's recall steps in numpy (weights copied once, float64 or float32)."""
 
-    def __init__(self, lstm: PathLSTM, dtype: type) -> None:
+    def __init__(self, lstm: PathLSTM, dtype: type[np.floating]) -> None:
         cfg = lstm.config
         self.dtype = dtype
         self.output_mode = cfg.output_mode
@@ -98,8 +99,8 @@ class NumpyEngine:
         self.code_hidden = cfg.code_hidden
         self.path_hidden = cfg.path_hidden
 
-        def arr(t: torch.Tensor | None) -> np.ndarray | None:
-            return None if t is None else t.detach().cpu().double().numpy().astype(dtype)
+        def arr(t: torch.Tensor) -> np.ndarray:
+            return t.detach().cpu().double().numpy().astype(dtype)
 
         sd = {k: arr(v) for k, v in lstm.state_dict().items()}
         zeros_h = np.zeros(4 * self.hidden, dtype=dtype)
@@ -213,6 +214,8 @@ class NumpyEngine:
         layers = len(self.fused_t)
         if hq and (images is None or image_index is None):
             raise RecallError("this model's local view needs images and image_index")
+        # Read only when the model has a local view (hq), so set then (checked above).
+        view_images, view_index = cast(np.ndarray, images), cast(np.ndarray, image_index)
         goals = goals.astype(dt)
         prev = starts.astype(dt)
         goal_part = goals @ self.path_goal_t
@@ -253,7 +256,7 @@ class NumpyEngine:
         act, head_t, head_b = self.act, self.head_t, self.head_b
         residual, from_cell = self.output_mode == "residual", self.output_mode == "cell"
         if from_cell:   # networks.cell_centres, the same float operations
-            cell_size, half, one = dt(2.0 / images.shape[-1]), dt(0.5), dt(1.0)
+            cell_size, half, one = dt(2.0 / view_images.shape[-1]), dt(0.5), dt(1.0)
         k_hyp = self.hypotheses
         head_out = np.empty((b, head_t.shape[1]), dtype=dt)
         rows = np.arange(b)
@@ -262,7 +265,7 @@ class NumpyEngine:
             z += goal_part
             act(z, out=path_in)
             if hq:
-                cells = self.local_view(prev, images, image_index, patch_in)
+                view_cells = self.local_view(prev, view_images, view_index, patch_in)
             for (buf, weight, gates, const, g_sig, g_cand, sig, s_in, s_forget, s_out, c, slot,
                  next_in) in per_layer:
                 np.matmul(buf, weight, out=gates)
@@ -292,7 +295,7 @@ class NumpyEngine:
             if residual:
                 out += prev
             elif from_cell:
-                out += (cells + half) * cell_size - one     # the cells of this step's view
+                out += (view_cells + half) * cell_size - one    # the cells of this step's view
             nodes[:, k] = out
             np.subtract(out, goals, out=diff)
             diff *= diff

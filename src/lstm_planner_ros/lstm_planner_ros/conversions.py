@@ -16,7 +16,7 @@ import array
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from builtin_interfaces.msg import Duration, Time
@@ -404,8 +404,9 @@ def summary_to_result(summary: BuildSummary) -> BuildDataset.Result:
 _PLAN_PATH_TO_NAV2_OFFSET = 200
 
 
-def nav2_error_code(code: int, result_type: type) -> int:
-    """The ComputePathToPose error code of a PlanPath error code / core PlanStatus value.
+def nav2_error_code(code: int, result_type: Any) -> int:
+    """The ComputePathToPose error code of a PlanPath error code / core PlanStatus value
+    (``result_type``: the generated ComputePathToPose.Result class).
 
     NONE stays NONE; UNKNOWN..NO_VALID_PATH map one to one; lstm-planner's own codes
     (INVALID_MAP, INVALID_INPUT, NO_MAP), which Nav2 has not, become UNKNOWN.
@@ -418,7 +419,7 @@ def nav2_error_code(code: int, result_type: type) -> int:
     return int(result_type.UNKNOWN)
 
 
-def nav2_status_name(code: int, result_type: type) -> str:
+def nav2_status_name(code: int, result_type: Any) -> str:
     """The ComputePathToPose constant name of an error code (e.g. 204 -> 'GOAL_OUTSIDE_MAP')."""
     for name in dir(result_type):
         if name.isupper() and getattr(result_type, name) == code:
@@ -426,7 +427,7 @@ def nav2_status_name(code: int, result_type: type) -> str:
     return f"CODE_{code}"
 
 
-def compute_path_result(result_type: type, code: int, message: str, path_m: np.ndarray,
+def compute_path_result(result_type: Any, code: int, message: str, path_m: np.ndarray,
                         frame_id: str, stamp: Time, planning_time_s: float):
     """A ComputePathToPose.Result: the path (framed, stamped; empty unless NONE), the time,
     the Nav2 error code and its message."""

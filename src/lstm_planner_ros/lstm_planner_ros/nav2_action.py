@@ -78,7 +78,7 @@ class _Outcome(enum.Enum):
 class ComputePathToPoseServer:
     """Serves ``compute_path_to_pose`` on a node, planning through a :class:`PlanningBackend`."""
 
-    def __init__(self, node: Node, action_type: type, backend: PlanningBackend,
+    def __init__(self, node: Node, action_type: Any, backend: PlanningBackend,
                  name: str = ACTION_NAME) -> None:
         self._node = node
         self._name = name

@@ -268,14 +268,15 @@ def planner_settings_from_values(values: Mapping[str, Any],
         blocking = BlockingConfig(occupied_threshold=threshold,
                                   unknown_is_obstacle=bool(values["unknown_is_obstacle"]),
                                   robot_radius_m=radius)
+        # A name: PlannerConfig turns it into a NetworkMode (or rejects it).
+        network_mode: Any = str(values["network_mode"]).strip()
         planner = replace(base if base is not None else PlannerConfig(),
                           goal_tolerance_m=goal_tolerance, max_recall_steps=steps or None,
                           network_attempts=int(values["network_attempts"]),
                           blocking=blocking, repair=bool(values["repair_enabled"]),
                           repair_time_budget_s=budget, device=device,
                           shortcut_network=bool(values["shortcut_network_paths"]),
-                          network_mode=str(values["network_mode"]).strip(),
-                          map_limits=limits)
+                          network_mode=network_mode, map_limits=limits)
     except (TypeError, ValueError) as exc:
         raise ValueError(str(exc)) from exc
     default_start = (start[0], start[1]) if bool(values["use_default_start"]) else None

@@ -26,7 +26,7 @@ from __future__ import annotations
 import sys
 import threading
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 import rclpy
@@ -45,7 +45,7 @@ from rclpy.parameter import Parameter
 
 from lstm_planner_core.occupancy_map import OccupancyMap
 from lstm_planner_core.planner import LearnedPlanner, ModelLoadError, PlannerConfig
-from lstm_planner_core.planner_types import PlanResult, PlanStatus
+from lstm_planner_core.planner_types import PathSource, PlanResult, PlanStatus
 from lstm_planner_core.start_escape import EscapedPlan
 from lstm_planner_msgs.srv import PlanPath
 from lstm_planner_ros import conversions as conv
@@ -285,7 +285,8 @@ class PlannerNode(Node):
                                                 self.get_clock().now().to_msg()))
         self._nav2.goal_planned(occupancy, goal_xy, planned)
         self.get_logger().info(
-            f"plan published: {len(result.path_m)} poses from {result.source.value} in "
+            f"plan published: {len(result.path_m)} poses from "
+            f"{cast(PathSource, result.source).value} in "
             f"{1e3 * result.planning_time_s:.1f} ms")
 
     def _current_start(self, occupancy: OccupancyMap) -> np.ndarray:

@@ -15,7 +15,7 @@ from rclpy.executors import Executor, ExternalShutdownException
 try:
     from rclpy._rclpy_pybind11 import RCLError
 except ImportError:  # pragma: no cover - other rclpy builds
-    RCLError = RuntimeError  # type: ignore[misc, assignment]
+    RCLError = RuntimeError
 
 
 def spin_until_shutdown(executor: Executor) -> None:
