@@ -17,17 +17,17 @@ from pathlib import Path
 import numpy as np
 import rclpy
 from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped
-from lstm_planner_core.collision import path_is_free_m, points_blocked
-from lstm_planner_core.models import choose_model
-from lstm_planner_core.occupancy_map import BlockingConfig, OccupancyMap
 from nav_msgs.msg import OccupancyGrid, Path as PathMsg
 from rclpy.node import Node
 
+from lstm_planner_core.collision import path_is_free_m, points_blocked
+from lstm_planner_core.models import choose_model
+from lstm_planner_core.occupancy_map import BlockingConfig, OccupancyMap
 from lstm_planner_ros import conversions as conv
 from lstm_planner_ros.cli_common import spin_until
 from lstm_planner_ros.node_process import NodeProcess, RosoutWatcher, installed_executable
-from lstm_planner_ros.tiny_model import write_tiny_model
 from lstm_planner_ros.qos import MAP_QOS, PLAN_QOS, POSE_QOS, ROBOT_POSE_QOS
+from lstm_planner_ros.tiny_model import write_tiny_model
 
 ROOT = Path(__file__).resolve().parents[1]
 BLOCKING = BlockingConfig()   # the node's defaults

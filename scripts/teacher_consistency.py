@@ -25,8 +25,7 @@ sys.path.insert(0, str(ROOT / "src" / "lstm_planner_core"))
 
 from lstm_planner_core.cli_maps import read_map_dir  # noqa: E402
 from lstm_planner_core.dataset import resample_path  # noqa: E402
-from lstm_planner_core.expert import (ExpertConfig, ExpertPlanner, Teacher,  # noqa: E402
-                                      default_clearance_m)
+from lstm_planner_core.expert import ExpertConfig, ExpertPlanner, Teacher, default_clearance_m  # noqa: E402
 from lstm_planner_core.queries import QueryRegion, sample_queries  # noqa: E402
 
 NODES = 32

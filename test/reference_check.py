@@ -22,8 +22,8 @@ bounding box, widened by a whole cell, holds no blocked cell and lies inside the
 from __future__ import annotations
 
 import math
-from fractions import Fraction
 from collections.abc import Iterable, Sequence
+from fractions import Fraction
 
 import numpy as np
 

@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from reference_check import ReferenceGrid
 
 from lstm_planner_core import native
 from lstm_planner_core.collision import polyline_blocked
@@ -17,7 +18,6 @@ from lstm_planner_core.movingai import read_map, read_scenario
 from lstm_planner_core.occupancy_map import OccupancyMap
 from lstm_planner_core.planner import LearnedPlanner, PlannerConfig
 from lstm_planner_core.planner_types import PathSource, PlanStatus
-from reference_check import ReferenceGrid
 
 BENCHMARKS = Path(__file__).resolve().parents[2] / "shared" / "benchmarks" / "movingai"
 SQRT2 = math.sqrt(2.0)
@@ -249,8 +249,14 @@ def test_planner_on_a_map_with_origin_and_resolution() -> None:
 
 
 def test_the_public_api_plans_a_map_file(tmp_path: Path) -> None:
-    from lstm_planner_core import (LearnedPlanner as Planner, PlannerConfig as Config,
-                                   PlanResult, PlanStatus as Status, load_map, save_map)
+    from lstm_planner_core import (
+        LearnedPlanner as Planner,
+        PlannerConfig as Config,
+        PlanResult,
+        PlanStatus as Status,
+        load_map,
+        save_map,
+    )
     grid = np.zeros((30, 30), dtype=np.int8)
     grid[0:25, 15] = 100
     save_map(OccupancyMap(grid, 0.1), tmp_path / "m.yaml")

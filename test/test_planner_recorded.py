@@ -22,6 +22,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from reference_check import ReferenceGrid
 
 from lstm_planner_core import native
 from lstm_planner_core.environments import environment_preset, generate_environment
@@ -30,7 +31,6 @@ from lstm_planner_core.map_io import load_map
 from lstm_planner_core.occupancy_map import OccupancyMap
 from lstm_planner_core.planner import LearnedPlanner, PlannerConfig
 from lstm_planner_core.planner_types import PlanResult
-from reference_check import ReferenceGrid
 
 ROOT = Path(__file__).resolve().parents[1]
 MODEL = ROOT / "models" / "general"

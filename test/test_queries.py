@@ -11,8 +11,7 @@ from lstm_planner_core.dataset import DatasetConfig
 from lstm_planner_core.environments import GOAL_REGION, START_REGION, generate_environment
 from lstm_planner_core.evaluate import anywhere_queries, random_queries
 from lstm_planner_core.occupancy_map import OccupancyMap
-from lstm_planner_core.queries import (QueryDraw, QueryRegion, QuerySamplingError,
-                                       sample_queries)
+from lstm_planner_core.queries import QueryDraw, QueryRegion, QuerySamplingError, sample_queries
 
 
 def _digest(*arrays: np.ndarray) -> str:

@@ -21,24 +21,24 @@ import pytest
 import rclpy
 from action_msgs.msg import GoalStatus
 from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped
+from nav_msgs.msg import OccupancyGrid, Path as PathMsg
+from rcl_interfaces.msg import Parameter as ParameterMsg, ParameterType, ParameterValue
+from rcl_interfaces.srv import SetParameters
+from rclpy.action import ActionClient
+from rclpy.node import Node
+from test_nav2_core import inflated_costmap
+
 from lstm_planner_core.collision import path_is_free_m
 from lstm_planner_core.costmap import CostmapConfig, planning_map_from_costmap
 from lstm_planner_core.occupancy_map import BlockingConfig, OccupancyMap
 from lstm_planner_msgs.srv import PlanPath
-from nav_msgs.msg import OccupancyGrid, Path as PathMsg
-from rcl_interfaces.msg import Parameter as ParameterMsg
-from rcl_interfaces.msg import ParameterType, ParameterValue
-from rcl_interfaces.srv import SetParameters
-from rclpy.action import ActionClient
-from rclpy.node import Node
-
-import nav2_workspace
 from lstm_planner_ros import conversions as conv
 from lstm_planner_ros.cli_common import spin_until
 from lstm_planner_ros.node_process import NodeProcess, RosoutWatcher, installed_executable
-from lstm_planner_ros.tiny_model import write_tiny_model
 from lstm_planner_ros.qos import MAP_QOS, PLAN_QOS, POSE_QOS, ROBOT_POSE_QOS
-from test_nav2_core import inflated_costmap
+from lstm_planner_ros.tiny_model import write_tiny_model
+
+import nav2_workspace
 
 # These tests run install/: fail at once when it does not carry the sources (conftest.py).
 pytestmark = pytest.mark.usefixtures("fresh_install")

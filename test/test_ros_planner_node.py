@@ -16,20 +16,19 @@ import numpy as np
 import pytest
 import rclpy
 from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped
-from lstm_planner_core.collision import path_is_free_m
-from lstm_planner_core.occupancy_map import BlockingConfig, OccupancyMap
-from lstm_planner_msgs.srv import PlanPath
 from nav_msgs.msg import OccupancyGrid, Path as PathMsg
-from rcl_interfaces.msg import Parameter as ParameterMsg
-from rcl_interfaces.msg import ParameterType, ParameterValue
+from rcl_interfaces.msg import Parameter as ParameterMsg, ParameterType, ParameterValue
 from rcl_interfaces.srv import GetParameters, SetParameters
 from rclpy.node import Node
 
+from lstm_planner_core.collision import path_is_free_m
+from lstm_planner_core.occupancy_map import BlockingConfig, OccupancyMap
+from lstm_planner_msgs.srv import PlanPath
 from lstm_planner_ros import conversions as conv
 from lstm_planner_ros.cli_common import spin_until
 from lstm_planner_ros.node_process import NodeProcess, RosoutWatcher, installed_executable
-from lstm_planner_ros.tiny_model import write_tiny_model
 from lstm_planner_ros.qos import MAP_QOS, PLAN_QOS, POSE_QOS
+from lstm_planner_ros.tiny_model import write_tiny_model
 
 # These tests run install/: fail at once when it does not carry the sources (conftest.py).
 pytestmark = pytest.mark.usefixtures("fresh_install")

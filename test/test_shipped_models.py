@@ -9,13 +9,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from reference_check import ReferenceGrid
 
 from lstm_planner_core.environments import environment_preset, generate_environment
 from lstm_planner_core.evaluate import evaluate_queries, random_queries
 from lstm_planner_core.map_io import load_map
 from lstm_planner_core.planner import LearnedPlanner, PlannerConfig
 from lstm_planner_core.recall import Recaller, model_recall_config
-from reference_check import ReferenceGrid
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER_MAPS = sorted((ROOT / "models" / "paper" / "maps").glob("map_*.yaml"))

@@ -161,6 +161,11 @@ def _length(path_m: np.ndarray) -> float:
     return length_m(path_m) if len(path_m) > 1 else math.nan
 
 
+def _seeded_solver(expert: Any, seed_base: int) -> Callable[[np.ndarray, np.ndarray, int], Any]:
+    """An expert's solve of query ``qi`` with its own seed, ``seed_base + qi``."""
+    return lambda s, g, qi: expert.plan(s, g, seed=seed_base + qi)
+
+
 def run_benchmark(planner: LearnedPlanner, maps: list[tuple[str, OccupancyMap]],
                   config: BenchmarkConfig = BenchmarkConfig(), model: str = "",
                   progress: Callable[[str], None] | None = None) -> BenchmarkReport:
@@ -209,8 +214,7 @@ def run_benchmark(planner: LearnedPlanner, maps: list[tuple[str, OccupancyMap]],
             (NETWORK_ONLY, lambda s, g, _qi: planner.plan(occ, s, g, allow_repair=False)),
             (GUARANTEE, lambda s, g, _qi: planner.plan(occ, s, g, allow_repair=True))]
         for method, expert in experts.items():
-            solvers.append((method, lambda s, g, qi, e=expert, m=mi: e.plan(
-                s, g, seed=config.seed * 1_000_003 + m * 10_007 + qi)))
+            solvers.append((method, _seeded_solver(expert, config.seed * 1_000_003 + mi * 10_007)))
         for method, solve in solvers:
             for qi, (s, g) in enumerate(zip(starts, goals)):
                 t0 = time.perf_counter()

@@ -26,14 +26,20 @@ from typing import Any, Sequence
 import numpy as np
 
 from lstm_planner_core.collision import segments_blocked
-from lstm_planner_core.environments import (Box, Environment, EnvironmentConfig,
-                                            environment_from_obstacles, generate_environment,
-                                            perturb_environment)
+from lstm_planner_core.environments import (
+    Box,
+    Environment,
+    EnvironmentConfig,
+    environment_from_obstacles,
+    generate_environment,
+    perturb_environment,
+)
 from lstm_planner_core.occupancy_map import BlockingConfig, OccupancyMap
 from lstm_planner_core.paths import length_m
 from lstm_planner_core.plotting import draw_occupancy, pyplot, save_figure
 from lstm_planner_core.queries import QueryDraw, QueryPairs, QueryRegion, sample_queries
 from lstm_planner_core.recall import BatchRecallResult, MapContext, Recaller
+from lstm_planner_core.recall_engine import RecallError
 from lstm_planner_core.symmetric_recall import SymmetricContexts, recall_until_free
 
 UNSEEN_SEED_BASE = 20_000_000
@@ -417,6 +423,8 @@ def measure_latency(recaller: Recaller, occupancy: OccupancyMap, queries: int = 
         ctx = recaller.context_for_map(occupancy, blocking)
     context_ms = (time.perf_counter() - t0) / 10 * 1e3
     frame = ctx.frame
+    if frame is None:
+        raise RecallError("the recall context has no network frame")
     starts, goals = random_queries(max(queries, batch_size), seed)
     s_net, g_net = frame.world_to_net(starts), frame.world_to_net(goals)
     for i in range(min(20, queries)):

@@ -13,11 +13,22 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from lstm_planner_core.map_family_tools import (MapFamilyError, check_probability, check_range,
-                                                expand_runs, grid_edges, log_uniform,
-                                                metres_to_cells, near, partition, positive_range,
-                                                random_boxes, random_spanning_tree, ranges,
-                                                rect_mask)
+from lstm_planner_core.map_family_tools import (
+    MapFamilyError,
+    check_probability,
+    check_range,
+    expand_runs,
+    grid_edges,
+    log_uniform,
+    metres_to_cells,
+    near,
+    partition,
+    positive_range,
+    random_boxes,
+    random_spanning_tree,
+    ranges,
+    rect_mask,
+)
 from lstm_planner_core.validate import require_int
 
 Range = tuple[float, float]
@@ -144,6 +155,8 @@ def draw_corridors(rng: np.random.Generator, shape: tuple[int, int], resolution_
                      (xs[bi] + w)[carved])
     # Side rooms: one per block (between two corridor lines each way), inset by a wall, with a
     # door strip through that wall onto a carved corridor on one of its sides.
+    bx: np.ndarray
+    by: np.ndarray
     bx, by = np.meshgrid(np.arange(nx - 1), np.arange(ny - 1))
     bx, by = bx.ravel(), by.ravel()
     lo_c, hi_c = xs[bx] + width + wall, xs[bx + 1] - wall

@@ -24,7 +24,10 @@ def require_finite(value: object, name: str, error: type[Exception],
     given."""
     bound = "" if above is None else f" and > {above:g}"
     bound += "" if at_least is None else f" and >= {at_least:g}"
-    if isinstance(value, bool) or not isinstance(value, numbers.Real) \
-            or not math.isfinite(value) or (above is not None and not value > above) \
-            or (at_least is not None and not value >= at_least):
-        raise error(f"{name} must be finite{bound}, got {value!r}")
+    message = f"{name} must be finite{bound}, got {value!r}"
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise error(message)
+    number = float(value)
+    if not math.isfinite(number) or (above is not None and not number > above) \
+            or (at_least is not None and not number >= at_least):
+        raise error(message)

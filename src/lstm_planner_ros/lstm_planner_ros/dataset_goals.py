@@ -18,7 +18,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from lstm_planner_core.validate import require_int
-
 from lstm_planner_ros.errors import LstmPlannerRosError
 
 # One path component of a dataset name.

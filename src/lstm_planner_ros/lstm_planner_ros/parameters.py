@@ -16,14 +16,13 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
+
 from lstm_planner_core.map_limits import MapLimits
 from lstm_planner_core.models import MODELS_PACKAGE, choose_model
 from lstm_planner_core.occupancy_map import BlockingConfig
 from lstm_planner_core.planner import PlannerConfig
 from lstm_planner_core.symmetric_recall import MAX_ATTEMPTS
-from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
-                                ParameterType)
-
 from lstm_planner_ros.plan_service import DEFAULT_MAX_QUEUED
 
 PACKAGE = "lstm_planner_ros"
@@ -155,8 +154,7 @@ def share_dir(package: str = PACKAGE) -> Path | None:
     """``package``'s installed share directory (default: this one's), or None when ament_index
     does not know it."""
     try:
-        from ament_index_python.packages import (PackageNotFoundError,
-                                                 get_package_share_directory)
+        from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
     except ImportError:
         return None
     try:
@@ -270,14 +268,15 @@ def planner_settings_from_values(values: Mapping[str, Any],
         blocking = BlockingConfig(occupied_threshold=threshold,
                                   unknown_is_obstacle=bool(values["unknown_is_obstacle"]),
                                   robot_radius_m=radius)
+        # A name: PlannerConfig turns it into a NetworkMode (or rejects it).
+        network_mode: Any = str(values["network_mode"]).strip()
         planner = replace(base if base is not None else PlannerConfig(),
                           goal_tolerance_m=goal_tolerance, max_recall_steps=steps or None,
                           network_attempts=int(values["network_attempts"]),
                           blocking=blocking, repair=bool(values["repair_enabled"]),
                           repair_time_budget_s=budget, device=device,
                           shortcut_network=bool(values["shortcut_network_paths"]),
-                          network_mode=str(values["network_mode"]).strip(),
-                          map_limits=limits)
+                          network_mode=network_mode, map_limits=limits)
     except (TypeError, ValueError) as exc:
         raise ValueError(str(exc)) from exc
     default_start = (start[0], start[1]) if bool(values["use_default_start"]) else None

@@ -28,7 +28,7 @@ from rclpy.executors import Executor, ExternalShutdownException, ShutdownExcepti
 try:
     from rclpy._rclpy_pybind11 import RCLError
 except ImportError:  # pragma: no cover - other rclpy builds
-    RCLError = RuntimeError  # type: ignore[misc, assignment]
+    RCLError = RuntimeError
 
 
 # The longest wait of the executor between two chances for Python to act on a signal.

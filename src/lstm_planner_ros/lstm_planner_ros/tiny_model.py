@@ -14,8 +14,14 @@ from pathlib import Path
 def write_tiny_model(model_dir: Path, seed: int = 0) -> Path:
     """Save an untrained tiny CAE + LSTM as a model directory (``model_dir/model.pt``)."""
     import torch
-    from lstm_planner_core.checkpoint import (MODEL_FILE, Provenance, cae_checkpoint_dict,
-                                              lstm_checkpoint_dict, save_checkpoint)
+
+    from lstm_planner_core.checkpoint import (
+        MODEL_FILE,
+        Provenance,
+        cae_checkpoint_dict,
+        lstm_checkpoint_dict,
+        save_checkpoint,
+    )
     from lstm_planner_core.networks import CAE, CAEConfig, PathLSTM, PathLSTMConfig
 
     torch.manual_seed(seed)

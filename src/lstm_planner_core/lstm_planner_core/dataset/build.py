@@ -18,10 +18,21 @@ import time
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
-from lstm_planner_core.dataset.config import (FORMAT_VERSION, MANIFEST_NAME, BuildProgress,
-                                              BuildSummary, DatasetConfig, DatasetError)
-from lstm_planner_core.dataset.files import (_STALE_TMP, _read_manifest, _sha256_file,
-                                             _write_atomic, shard_name)
+from lstm_planner_core.dataset.config import (
+    FORMAT_VERSION,
+    MANIFEST_NAME,
+    BuildProgress,
+    BuildSummary,
+    DatasetConfig,
+    DatasetError,
+)
+from lstm_planner_core.dataset.files import (
+    _STALE_TMP,
+    _read_manifest,
+    _sha256_file,
+    _write_atomic,
+    shard_name,
+)
 from lstm_planner_core.dataset.shards import _build_shard, _ShardTask, _tasks, _verify_shard
 from lstm_planner_core.dataset.workers import _WORKER_STATE, _init_worker
 from lstm_planner_core.dataset_ray import BuildBackend

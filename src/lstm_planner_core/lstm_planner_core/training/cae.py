@@ -13,17 +13,30 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from lstm_planner_core.checkpoint import (KIND_CAE, MODEL_FILE, CheckpointError, Provenance,
-                                          cae_checkpoint_dict, cae_from_dict, read_checkpoint,
-                                          save_checkpoint)
+from lstm_planner_core.checkpoint import (
+    KIND_CAE,
+    MODEL_FILE,
+    CheckpointError,
+    Provenance,
+    cae_checkpoint_dict,
+    cae_from_dict,
+    read_checkpoint,
+    save_checkpoint,
+)
 from lstm_planner_core.environments import generate_environment
 from lstm_planner_core.networks import CAE, ConfigError, set_torch_threads
 from lstm_planner_core.plotting import pyplot, save_figure
 from lstm_planner_core.training.curves import _plot_now, _progress, write_learning_curve
 from lstm_planner_core.training.recipe import CAETrainConfig, train_config_to_dict
-from lstm_planner_core.training.runs import (LAST_FILE, TrainResult, _epoch_generator,
-                                             _optimizer_and_schedule, _restore, _resume_state,
-                                             _seed_all)
+from lstm_planner_core.training.runs import (
+    LAST_FILE,
+    TrainResult,
+    _epoch_generator,
+    _optimizer_and_schedule,
+    _restore,
+    _resume_state,
+    _seed_all,
+)
 
 CAE_IMAGE_SEED_BASE = 10_000_000
 """Random CAE training maps use generator seeds from here on (far from dataset map seeds)."""

@@ -43,9 +43,17 @@ from torch.nn.parallel import DistributedDataParallel
 
 from lstm_planner_core.errors import LstmPlannerError
 from lstm_planner_core.networks import CAE, PathLSTM
-from lstm_planner_core.training import (LAST_FILE, LSTMData, LSTMTrainConfig, MapSamplesLike,
-                                        OneProcess, TrainResult, lstm_loss, resolve_device,
-                                        train_lstm)
+from lstm_planner_core.training import (
+    LAST_FILE,
+    LSTMData,
+    LSTMTrainConfig,
+    MapSamplesLike,
+    OneProcess,
+    TrainResult,
+    lstm_loss,
+    resolve_device,
+    train_lstm,
+)
 
 # Rank 0 validates while the others wait in the next collective: allow for long validations.
 _COLLECTIVE_TIMEOUT = datetime.timedelta(minutes=60)

@@ -19,20 +19,46 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from lstm_planner_core.checkpoint import (KIND_LSTM, MODEL_FILE, CheckpointError, PathModel,
-                                          Provenance, cae_from_dict, lstm_checkpoint_dict,
-                                          read_checkpoint, save_checkpoint)
-from lstm_planner_core.networks import (CAE, ConfigError, PathLSTM, PathLSTMConfig,
-                                        carry_weights, config_from_dict, set_torch_threads)
+from lstm_planner_core.checkpoint import (
+    KIND_LSTM,
+    MODEL_FILE,
+    CheckpointError,
+    PathModel,
+    Provenance,
+    cae_from_dict,
+    lstm_checkpoint_dict,
+    read_checkpoint,
+    save_checkpoint,
+)
+from lstm_planner_core.networks import (
+    CAE,
+    ConfigError,
+    PathLSTM,
+    PathLSTMConfig,
+    carry_weights,
+    config_from_dict,
+    set_torch_threads,
+)
 from lstm_planner_core.recall import Recaller
 from lstm_planner_core.training.curves import _plot_now, _progress, write_learning_curve
-from lstm_planner_core.training.lstm_data import (LSTMData, MapSamplesLike, _batch_codes,
-                                                  _data_to, _encode_all, prepare_lstm_data)
-from lstm_planner_core.training.recipe import (LSTMTrainConfig, resolve_device,
-                                               train_config_to_dict)
-from lstm_planner_core.training.runs import (LAST_FILE, TrainResult, _epoch_generator,
-                                             _optimizer_and_schedule, _restore, _resume_state,
-                                             _seed_all)
+from lstm_planner_core.training.lstm_data import (
+    LSTMData,
+    MapSamplesLike,
+    _batch_codes,
+    _data_to,
+    _encode_all,
+    prepare_lstm_data,
+)
+from lstm_planner_core.training.recipe import LSTMTrainConfig, resolve_device, train_config_to_dict
+from lstm_planner_core.training.runs import (
+    LAST_FILE,
+    TrainResult,
+    _epoch_generator,
+    _optimizer_and_schedule,
+    _restore,
+    _resume_state,
+    _seed_all,
+)
 
 
 def _collision_term(pred: torch.Tensor, starts: torch.Tensor, mask: torch.Tensor,
