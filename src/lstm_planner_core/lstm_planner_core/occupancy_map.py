@@ -100,9 +100,13 @@ class OccupancyMap:
                 y0, y0 + self.height_cells * self.resolution_m)
 
     def world_to_cell(self, xy_m: np.ndarray) -> np.ndarray:
-        """Continuous cell coordinates ``[..., 2]`` (col, row) of world points ``[..., 2]`` (m)."""
+        """Continuous cell coordinates ``[..., 2]`` (col, row) of world points ``[..., 2]`` (m).
+
+        Points too far out for float64 cells come back as +-inf, which every check treats as
+        outside the map (so no overflow warning: that is the expected answer)."""
         xy = np.asarray(xy_m, dtype=np.float64)
-        return (xy - np.asarray(self.origin_xy_m)) / self.resolution_m
+        with np.errstate(over="ignore"):
+            return (xy - np.asarray(self.origin_xy_m)) / self.resolution_m
 
     def cell_to_world(self, cell_xy: np.ndarray) -> np.ndarray:
         """World points ``[..., 2]`` (m) of continuous cell coordinates ``[..., 2]`` (col, row).
