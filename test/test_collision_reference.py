@@ -17,7 +17,6 @@ from dataclasses import dataclass
 
 import numpy as np
 import pytest
-from reference_check import ReferenceGrid
 
 from lstm_planner_core import native
 from lstm_planner_core.cell_walk import CellWalkChecker
@@ -26,6 +25,8 @@ from lstm_planner_core.grid_search import GridSearch, SearchResult, SearchStatus
 from lstm_planner_core.occupancy_map import OccupancyMap
 from lstm_planner_core.planner import LearnedPlanner, PlannerConfig
 from lstm_planner_core.planner_types import PathSource, PlanStatus
+
+from reference_check import ReferenceGrid
 
 needs_native = pytest.mark.skipif(not native.available(), reason="no C compiler")
 NEAR = 1.0 / 64.0          # a near miss: this far (cells) from the blocked square

@@ -25,7 +25,6 @@ from geometry_msgs.msg import Pose, PoseStamped
 from hypothesis import HealthCheck, given, settings, strategies as st
 from nav_msgs.msg import OccupancyGrid
 from PIL import Image
-from reference_check import reference_path_free
 
 from lstm_planner_core.collision import path_is_free_m
 from lstm_planner_core.map_io import load_map
@@ -35,6 +34,8 @@ from lstm_planner_core.planner_types import PlanStatus
 from lstm_planner_msgs.srv import PlanPath
 from lstm_planner_ros import conversions as conv
 from lstm_planner_ros.tiny_model import write_tiny_model
+
+from reference_check import reference_path_free
 
 FAST_CASES = 150
 SLOW_CASES = 10_000

@@ -9,7 +9,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from reference_check import ReferenceGrid
 
 from lstm_planner_core import native
 from lstm_planner_core.collision import polyline_blocked
@@ -18,6 +17,8 @@ from lstm_planner_core.movingai import read_map, read_scenario
 from lstm_planner_core.occupancy_map import OccupancyMap
 from lstm_planner_core.planner import LearnedPlanner, PlannerConfig
 from lstm_planner_core.planner_types import PathSource, PlanStatus
+
+from reference_check import ReferenceGrid
 
 BENCHMARKS = Path(__file__).resolve().parents[2] / "shared" / "benchmarks" / "movingai"
 SQRT2 = math.sqrt(2.0)

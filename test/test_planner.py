@@ -12,7 +12,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from reference_check import ReferenceGrid, reference_path_free
 
 from lstm_planner_core.collision import path_is_free_m
 from lstm_planner_core.map_io import load_map
@@ -25,6 +24,8 @@ from lstm_planner_core.planner import (
     PlannerConfigError,
 )
 from lstm_planner_core.planner_types import PathSource, PlanResult, PlanStatus
+
+from reference_check import ReferenceGrid, reference_path_free
 
 RES = 0.02
 ORIGIN = (-1.0, -1.0)

@@ -22,7 +22,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from reference_check import ReferenceGrid
 
 from lstm_planner_core import native
 from lstm_planner_core.environments import environment_preset, generate_environment
@@ -31,6 +30,9 @@ from lstm_planner_core.map_io import load_map
 from lstm_planner_core.occupancy_map import OccupancyMap
 from lstm_planner_core.planner import LearnedPlanner, PlannerConfig
 from lstm_planner_core.planner_types import PlanResult
+
+from plan_digest import plan_digest
+from reference_check import ReferenceGrid
 
 ROOT = Path(__file__).resolve().parents[1]
 MODEL = ROOT / "models" / "general"
@@ -73,13 +75,6 @@ def free_queries(occ: OccupancyMap, n: int, seed: int) -> tuple[np.ndarray, np.n
     return free[:n], free[n:2 * n]
 
 
-def digest(results: list[PlanResult]) -> str:
-    h = hashlib.sha256()
-    for r in results:
-        h.update(r.status.name.encode())
-        h.update((r.source.value if r.source else "-").encode())
-        h.update(np.ascontiguousarray(r.path_m, dtype=np.float64).tobytes())
-    return h.hexdigest()[:16]
 
 
 def map_digest(maps: list[OccupancyMap]) -> str:
@@ -122,15 +117,15 @@ def test_1000_unseen_queries_are_answered_as_recorded(unseen) -> None:
     for k in (0, 5):
         starts, goals = free_queries(unseen[k], 100, SEED + k)
         singles = [planner.plan(unseen[k], s, g) for s, g in zip(starts[:20], goals[:20])]
-        assert digest(singles) == digest(results[100 * k:100 * k + 20])
-    assert digest(results) == RECORDED_UNSEEN
+        assert plan_digest(singles) == plan_digest(results[100 * k:100 * k + 20])
+    assert plan_digest(results) == RECORDED_UNSEEN
 
 
 def test_the_paper_maps_are_answered_as_recorded() -> None:
     planner = LearnedPlanner.from_model_dir(MODEL, PlannerConfig())
     results = _plan(planner, [load_map(p) for p in PAPER_MAPS], 50, SEED + 1000)
     assert sum(r.ok for r in results) >= 450
-    assert digest(results) == RECORDED_PAPER
+    assert plan_digest(results) == RECORDED_PAPER
 
 
 def test_the_networks_paths_are_recorded(unseen) -> None:

@@ -7,6 +7,7 @@ import subprocess
 from pathlib import Path
 
 import conftest
+
 from ros_domains import FIRST_ID, LAST_ID, acquire_domain
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -4,18 +4,19 @@ fails here."""
 
 from __future__ import annotations
 
-import hashlib
 from pathlib import Path
 
 import numpy as np
 import pytest
-from reference_check import ReferenceGrid
 
 from lstm_planner_core.environments import environment_preset, generate_environment
 from lstm_planner_core.evaluate import evaluate_queries, random_queries
 from lstm_planner_core.map_io import load_map
 from lstm_planner_core.planner import LearnedPlanner, PlannerConfig
 from lstm_planner_core.recall import Recaller, model_recall_config
+
+from plan_digest import plan_digest
+from reference_check import ReferenceGrid
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER_MAPS = sorted((ROOT / "models" / "paper" / "maps").glob("map_*.yaml"))
@@ -59,13 +60,6 @@ def test_general_plans_maps_it_never_saw() -> None:
     assert np.mean(rates) > np.mean(paper_rates) + 0.2
 
 
-def digest(results: list) -> str:
-    h = hashlib.sha256()
-    for r in results:
-        h.update(r.status.name.encode())
-        h.update((r.source.value if r.source else "-").encode())
-        h.update(np.ascontiguousarray(r.path_m, dtype=np.float64).tobytes())
-    return h.hexdigest()[:16]
 
 
 # The search's answers to the 500 queries below (sha256 of statuses, sources and path bytes).
@@ -93,9 +87,9 @@ def test_planner_outputs_are_recorded_and_reproducible_bit_for_bit() -> None:
             ref = ReferenceGrid.of_map(occ)
             assert all(ref.path_free(r.path_m) for r in batch if r.ok)
             singles = [planner.plan(occ, s, g) for s, g in zip(starts[:10], goals[:10])]
-            assert digest(batch[:10]) == digest(singles)
+            assert plan_digest(batch[:10]) == plan_digest(singles)
             results += batch
-        fingerprints.append(digest(results))
+        fingerprints.append(plan_digest(results))
         assert sum(r.ok for r in results) > 300
     assert fingerprints[0] == fingerprints[1]
     assert fingerprints[0] == RECORDED_SEARCH
@@ -107,7 +101,7 @@ def test_network_paths_are_reproducible_bit_for_bit() -> None:
         planner = LearnedPlanner.from_model_dir(ROOT / "models" / "general", PlannerConfig())
         occ = load_map(PAPER_MAPS[0])
         starts, goals = paper_queries(0, 30)
-        runs.append(digest(planner.plan_batch(occ, starts, goals, allow_repair=False)))
+        runs.append(plan_digest(planner.plan_batch(occ, starts, goals, allow_repair=False)))
     assert runs[0] == runs[1]
 
 
