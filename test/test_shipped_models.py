@@ -60,8 +60,6 @@ def test_general_plans_maps_it_never_saw() -> None:
     assert np.mean(rates) > np.mean(paper_rates) + 0.2
 
 
-
-
 # The search's answers to the 500 queries below (sha256 of statuses, sources and path bytes).
 # A deliberate change of the planner's answers updates it, with the reason in the commit.
 RECORDED_SEARCH = "b83ff027fbc927f3"
