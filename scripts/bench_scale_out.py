@@ -48,42 +48,61 @@ def _timed_build(out: Path, config, maps: int, backend=None) -> float:
     return elapsed
 
 
-def bench_dataset(work: Path, maps: int, pairs: int) -> Path:
-    """Run the dataset builds; the pool's dataset directory."""
+def _ray_build(out: Path, config, maps: int, cpus: int) -> float:
+    """One timed build on a fresh local Ray instance of ``cpus`` CPUs (start-up untimed)."""
     import dataclasses
 
     import ray
 
-    from lstm_planner_core.dataset import DatasetConfig
     from lstm_planner_core.dataset_ray import BuildBackend
+    ray.init(address="local", num_cpus=cpus, include_dashboard=False,
+             log_to_driver=False, logging_level=logging.WARNING)
+    try:
+        return _timed_build(out, dataclasses.replace(config, workers=cpus), maps,
+                            BuildBackend(kind="ray"))
+    finally:
+        ray.shutdown()
+
+
+def bench_dataset(work: Path, maps: int, pairs: int, rounds: int) -> Path:
+    """Run the dataset builds, ``rounds`` times each, interleaved (pool, Ray 1, Ray 2, pool,
+    ...) so that a slow spell of the machine hits every backend alike; the figures are the
+    median round's. The pool's dataset directory."""
+    import shutil
+    import statistics
+
+    from lstm_planner_core.dataset import DatasetConfig
     paths = maps * pairs
     config = DatasetConfig(pairs_per_map=pairs, workers=2, seed=101)
-    rows = {}
-    rows["pool, 2 workers"] = _timed_build(work / "pool2", config, maps)
     os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
-    for cpus in (1, 2):
-        ray.init(address="local", num_cpus=cpus, include_dashboard=False,
-                 log_to_driver=False, logging_level=logging.WARNING)
-        try:
-            cfg = dataclasses.replace(config, workers=cpus)
-            rows[f"ray, {cpus} worker{'s' if cpus > 1 else ''}"] = _timed_build(
-                work / f"ray{cpus}", cfg, maps, BuildBackend(kind="ray"))
-        finally:
-            ray.shutdown()
+    names = ("pool, 2 workers", "ray, 1 worker", "ray, 2 workers")
+    dirs = dict(zip(names, ("pool2", "ray1", "ray2")))
+    seconds: dict[str, list[float]] = {name: [] for name in names}
+    for k in range(rounds):
+        for name in names:
+            out = work / dirs[name]
+            if k:
+                shutil.rmtree(out)
+            cpus = 1 if name == "ray, 1 worker" else 2
+            seconds[name].append(_timed_build(out, config, maps) if name.startswith("pool")
+                                 else _ray_build(out, config, maps, cpus))
     same = (_files(work / "ray2") == _files(work / "pool2")
             and {k: v for k, v in _files(work / "ray1").items() if k != "manifest.json"}
             == {k: v for k, v in _files(work / "pool2").items() if k != "manifest.json"})
-    print(f"\nexpert paths ({maps} random maps x {pairs} pairs = {paths} paths, rrt_paper)")
-    print(f"{'backend':<18} {'seconds':>8} {'paths/s':>8}")
+    print(f"\nexpert paths ({maps} random maps x {pairs} pairs = {paths} paths, rrt_paper; "
+          f"{rounds} interleaved rounds)")
+    print(f"{'backend':<18} {'median s':>9} {'paths/s':>8}   {'each round (paths/s)'}")
     rate = {}
-    for name, seconds in rows.items():
-        rate[name] = paths / seconds
-        print(f"{name:<18} {seconds:8.2f} {rate[name]:8.2f}")
+    for name in names:
+        median = statistics.median(seconds[name])
+        rate[name] = paths / median
+        rounds_text = " ".join(f"{paths / s:.0f}" for s in seconds[name])
+        print(f"{name:<18} {median:9.2f} {rate[name]:8.0f}   {rounds_text}")
     scaling = rate["ray, 2 workers"] / rate["ray, 1 worker"]
     overhead = 1.0 - rate["ray, 2 workers"] / rate["pool, 2 workers"]
     print(f"ray scaling 1 -> 2 workers: {scaling:.2f}x (target >= 1.8x)")
     print(f"ray overhead vs the pool at 2 workers: {100 * overhead:+.1f}% (target <= 10%)")
-    per_path = rows["ray, 1 worker"] / paths
+    per_path = statistics.median(seconds["ray, 1 worker"]) / paths
     print(f"cost: {per_path * 1e3:.1f} CPU-ms per path, {per_path * pairs:.2f} CPU-s per map of "
           f"{pairs} pairs (one worker; the paper's 3500 pairs: {per_path * 3500:.0f} CPU-s)")
     print(f"datasets byte-identical across backends and worker counts: {same}")
@@ -164,6 +183,8 @@ def main() -> int:
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--maps", type=int, default=20, help="random maps per build")
     parser.add_argument("--pairs", type=int, default=500, help="pairs per map")
+    parser.add_argument("--rounds", type=int, default=5,
+                        help="interleaved rounds of the dataset builds (the median is reported)")
     parser.add_argument("--epochs", type=int, default=3, help="training epochs (first untimed)")
     parser.add_argument("--repeat", type=int, default=32,
                         help="training data: the built dataset's maps this many times")
@@ -177,7 +198,7 @@ def main() -> int:
     print(f"cores: {os.cpu_count()}, load average before: {os.getloadavg()}")
     with tempfile.TemporaryDirectory(prefix="bench-scale-out-") as tmp:
         work = Path(tmp)
-        data = bench_dataset(work, args.maps, args.pairs)
+        data = bench_dataset(work, args.maps, args.pairs, args.rounds)
         bench_training(work, data, args.epochs, args.repeat)
     print(f"load average after: {os.getloadavg()}")
     return 0

@@ -43,9 +43,9 @@ if TYPE_CHECKING:
 
 BACKENDS = ("local", "ray")
 # How often the driver collects finished tasks and progress, and checks for a cancel (s).
-_POLL_S = 0.2
+_POLL_S = 0.5
 # The shortest time between two progress reports of one Ray task.
-REPORT_PERIOD_S = 0.25
+REPORT_PERIOD_S = 1.0
 
 
 @dataclass(frozen=True)
