@@ -66,15 +66,15 @@ map's shard), :mod:`.workers` (worker lifetime), :mod:`.build` (the build), :mod
 
 from lstm_planner_core.dataset.build import build_dataset
 from lstm_planner_core.dataset.config import (
-                                              FORMAT_VERSION,
-                                              MANIFEST_NAME,
-                                              NODE_FILTERS,
-                                              PAIR_SAMPLINGS,
-                                              BuildProgress,
-                                              BuildSummary,
-                                              DatasetConfig,
-                                              DatasetError,
-                                              MapSamples,
+    FORMAT_VERSION,
+    MANIFEST_NAME,
+    NODE_FILTERS,
+    PAIR_SAMPLINGS,
+    BuildProgress,
+    BuildSummary,
+    DatasetConfig,
+    DatasetError,
+    MapSamples,
 )
 from lstm_planner_core.dataset.files import manifest_hash, shard_name
 from lstm_planner_core.dataset.filters import mode_filter, resample_keep_vertices, resample_path

@@ -53,31 +53,31 @@ are importable from this package (``ddp``'s from :mod:`lstm_planner_core.trainin
 from lstm_planner_core.training.cae import CAE_IMAGE_SEED_BASE, cae_images, train_cae
 from lstm_planner_core.training.curves import CURVE_CSV, CURVE_PNG, write_learning_curve
 from lstm_planner_core.training.lstm_data import (
-                                                  LSTMData,
-                                                  MapSamplesLike,
-                                                  clearance_field,
-                                                  mirror_image,
-                                                  mirror_points,
-                                                  prepare_lstm_data,
+    LSTMData,
+    MapSamplesLike,
+    clearance_field,
+    mirror_image,
+    mirror_points,
+    prepare_lstm_data,
 )
 
-# The collision term is private to the loop; tests and scripts/experiments import it from here.
+# The collision term is private to the loop; tests and docs/experiments import it from here.
 from lstm_planner_core.training.lstm_loop import (
-                                                  OneProcess,
-                                                  _collision_term as _collision_term,
-                                                  finetuned_cae_dict,
-                                                  lstm_loss,
-                                                  train_lstm,
-                                                  validate_lstm,
+    OneProcess,
+    _collision_term as _collision_term,
+    finetuned_cae_dict,
+    lstm_loss,
+    train_lstm,
+    validate_lstm,
 )
 from lstm_planner_core.training.recipe import (
-                                                  CAETrainConfig,
-                                                  LSTMTrainConfig,
-                                                  TrainingRecipe,
-                                                  load_recipe,
-                                                  resolve_device,
-                                                  train_config_from_dict,
-                                                  train_config_to_dict,
+    CAETrainConfig,
+    LSTMTrainConfig,
+    TrainingRecipe,
+    load_recipe,
+    resolve_device,
+    train_config_from_dict,
+    train_config_to_dict,
 )
 from lstm_planner_core.training.runs import LAST_FILE, TrainResult
 
