@@ -5,11 +5,13 @@ training samples/s on 1 and 2 DDP processes (torchrun, gloo on the CPU).
     scripts/with_env.sh python scripts/bench_scale_out.py [--maps 20] [--pairs 500]
 
 Dataset part: the same build (random paper maps, the rrt_paper teacher) with the local process
-pool at 2 workers, then on a local Ray instance of 1 and of 2 CPUs. Ray's start-up (``ray.init``)
-is outside the timed region; pool start-up (spawning workers) is inside it, as it is part of
-every pool build. Prints paths/s, the 1 -> 2 worker scaling (target >= 1.8x), Ray's throughput
-against the pool's at 2 workers (target: overhead <= 10%), and the cost per path and per map
-(CPU-seconds) to size a cluster. Every build must give the same bytes.
+pool at 1 and 2 workers and on a local Ray instance of 1 and of 2 CPUs, in interleaved rounds
+(``--rounds``; the median round is reported, every round printed). Ray's start-up
+(``ray.init``) is outside the timed region; pool start-up (spawning workers) is inside it, as it
+is part of every pool build. Prints paths/s, Ray's 1 -> 2 worker scaling (target >= 1.8x) next
+to the pool's (what the machine allows), Ray's throughput against the pool's at 2 workers
+(target: overhead <= 10%), and the cost per path and per map (CPU-seconds) to size a cluster.
+Every build must give the same bytes.
 
 Training part: the paper-sized LSTM (batch 200) on that dataset's paths repeated, one torch
 thread per process; samples/s over the training steps (validation excluded), 1 and 2 processes.
@@ -68,6 +70,7 @@ def bench_dataset(work: Path, maps: int, pairs: int, rounds: int) -> Path:
     """Run the dataset builds, ``rounds`` times each, interleaved (pool, Ray 1, Ray 2, pool,
     ...) so that a slow spell of the machine hits every backend alike; the figures are the
     median round's. The pool's dataset directory."""
+    import dataclasses
     import shutil
     import statistics
 
@@ -75,20 +78,24 @@ def bench_dataset(work: Path, maps: int, pairs: int, rounds: int) -> Path:
     paths = maps * pairs
     config = DatasetConfig(pairs_per_map=pairs, workers=2, seed=101)
     os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
-    names = ("pool, 2 workers", "ray, 1 worker", "ray, 2 workers")
-    dirs = dict(zip(names, ("pool2", "ray1", "ray2")))
+    # The pool at 1 and 2 workers shows what this machine allows from a second worker at all
+    # (on a 2-core machine the OS and the driver share the cores with the workers).
+    names = ("pool, 1 worker", "pool, 2 workers", "ray, 1 worker", "ray, 2 workers")
+    dirs = dict(zip(names, ("pool1", "pool2", "ray1", "ray2")))
     seconds: dict[str, list[float]] = {name: [] for name in names}
     for k in range(rounds):
         for name in names:
             out = work / dirs[name]
             if k:
                 shutil.rmtree(out)
-            cpus = 1 if name == "ray, 1 worker" else 2
-            seconds[name].append(_timed_build(out, config, maps) if name.startswith("pool")
-                                 else _ray_build(out, config, maps, cpus))
+            cpus = 1 if name.endswith("1 worker") else 2
+            seconds[name].append(
+                _timed_build(out, dataclasses.replace(config, workers=cpus), maps)
+                if name.startswith("pool") else _ray_build(out, config, maps, cpus))
+    def shards(name: str) -> dict[str, bytes]:  # the manifest records the worker count
+        return {k: v for k, v in _files(work / name).items() if k != "manifest.json"}
     same = (_files(work / "ray2") == _files(work / "pool2")
-            and {k: v for k, v in _files(work / "ray1").items() if k != "manifest.json"}
-            == {k: v for k, v in _files(work / "pool2").items() if k != "manifest.json"})
+            and shards("ray1") == shards("pool2") == shards("pool1"))
     print(f"\nexpert paths ({maps} random maps x {pairs} pairs = {paths} paths, rrt_paper; "
           f"{rounds} interleaved rounds)")
     print(f"{'backend':<18} {'median s':>9} {'paths/s':>8}   {'each round (paths/s)'}")
@@ -100,7 +107,9 @@ def bench_dataset(work: Path, maps: int, pairs: int, rounds: int) -> Path:
         print(f"{name:<18} {median:9.2f} {rate[name]:8.0f}   {rounds_text}")
     scaling = rate["ray, 2 workers"] / rate["ray, 1 worker"]
     overhead = 1.0 - rate["ray, 2 workers"] / rate["pool, 2 workers"]
-    print(f"ray scaling 1 -> 2 workers: {scaling:.2f}x (target >= 1.8x)")
+    ceiling = rate["pool, 2 workers"] / rate["pool, 1 worker"]
+    print(f"ray scaling 1 -> 2 workers: {scaling:.2f}x (target >= 1.8x); the pool's on this "
+          f"machine: {ceiling:.2f}x")
     print(f"ray overhead vs the pool at 2 workers: {100 * overhead:+.1f}% (target <= 10%)")
     per_path = statistics.median(seconds["ray, 1 worker"]) / paths
     print(f"cost: {per_path * 1e3:.1f} CPU-ms per path, {per_path * pairs:.2f} CPU-s per map of "
