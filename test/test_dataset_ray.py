@@ -103,8 +103,9 @@ def test_killing_a_ray_worker_mid_build_loses_duplicates_and_corrupts_nothing(
     killed: list[int] = []
 
     def kill_one(progress) -> None:
-        # Once a map is part-way through, SIGKILL the worker process planning one.
-        if killed or progress.paths_done % CONFIG.pairs_per_map == 0:
+        # At the first progress, SIGKILL a worker process planning a map (a worker titled
+        # ray::plan_shard is part-way through one).
+        if killed:
             return
         pids = _task_workers()
         if pids:

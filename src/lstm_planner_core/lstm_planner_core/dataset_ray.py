@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import logging
 import os
+import time
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Callable
 
@@ -43,6 +44,8 @@ if TYPE_CHECKING:
 BACKENDS = ("local", "ray")
 # How often the driver collects finished tasks and progress, and checks for a cancel (s).
 _POLL_S = 0.2
+# The shortest time between two progress reports of one Ray task.
+REPORT_PERIOD_S = 0.5
 
 
 @dataclass(frozen=True)
@@ -91,11 +94,16 @@ class _ProgressBoard:
 
 def plan_shard(task: _ShardTask, board: Any) -> dict[str, np.ndarray] | None:
     """Ray task: one map's shard arrays (``dataset.shards._shard_arrays``), progress to
-    ``board``."""
+    ``board``: the first report at once, then at most every :data:`REPORT_PERIOD_S`, and the
+    last one (each report is a remote call that costs the cores the workers plan on)."""
     from lstm_planner_core.dataset.shards import _shard_arrays
+    last = [-REPORT_PERIOD_S]
 
     def report(index: int, pairs_done: int) -> None:
-        board.report.remote(index, pairs_done)
+        now = time.monotonic()
+        if now - last[0] >= REPORT_PERIOD_S or pairs_done == task.config.pairs_per_map:
+            last[0] = now
+            board.report.remote(index, pairs_done)
 
     return _shard_arrays(task, report=report, should_stop=lambda: False)
 
