@@ -13,10 +13,12 @@ Connected components of the free cells (4-connectivity, the rule's own) are labe
 map, so a query between two components is answered NO_PATH without a search.
 
 The C kernel (``native/grid_search.c``) holds a per-map workspace that every query reuses; the
-pure-Python version here is the reference and the fallback where no C compiler is found (the
-same algorithm, costs and tie-breaking rule, so paths of the same length; among exactly tied
-heap entries the two may pick different but equally short paths; much slower). Neither is
-thread-safe on one instance: :class:`GridSearch` serialises its queries with a lock.
+pure-Python version here is the reference and the fallback where no C compiler is found: plain
+A* with the kernel's costs and tie-breaking rule, where the kernel runs jump point search by
+default (A* on request). Both find grid paths of the optimal cost, but among equal-cost grid
+paths they may pick different ones, whose pulled lengths differ slightly (and the network
+policy, which counts expansions, may then decide differently); the Python one is much slower.
+Neither is thread-safe on one instance: :class:`GridSearch` serialises its queries with a lock.
 
 All coordinates here are continuous *cell* coordinates ``(col, row)``.
 """
@@ -242,7 +244,7 @@ class GridSearch:
 
 
 class _PythonSearch:
-    """The pure-Python search: the C kernel's algorithm, tie-breaking and float32 costs."""
+    """The pure-Python search: A* with the C kernel's tie-breaking and float32 costs."""
 
     def __init__(self, blocked: np.ndarray) -> None:
         rows, cols = blocked.shape
