@@ -123,6 +123,10 @@ def nodes(driver: Node, rosout: RosoutWatcher, map_pub, model_dir: Path,
             if not client.wait_for_service(timeout_sec=90.0):
                 pytest.fail(f"{service} never came up:\n{proc.output()}")
             driver.destroy_client(client)
+        # The main node must hold the latched map before a test asks it to plan on '/map'
+        # (a test run alone, or first, would otherwise race the map's delivery).
+        if not rosout.wait_for("map received", TIMEOUT, 0, "planner_node"):
+            pytest.fail(f"planner_node never received the latched map:\n{main.output()}")
         yield main, second
     finally:
         # Close every node before asserting, so that one failure never leaks the other.
