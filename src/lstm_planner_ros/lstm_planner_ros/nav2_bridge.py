@@ -47,6 +47,7 @@ from lstm_planner_ros.nav2_params import (
     nav2_default_values,
     nav2_settings_from_values,
 )
+from lstm_planner_ros.parameters import parameter_values
 from lstm_planner_ros.qos import MAP_QOS, ROBOT_POSE_QOS
 
 # plan(occupancy, start_m, goal_m, allow_repair) -> PlanResult: the node's one planner.
@@ -124,12 +125,7 @@ class Nav2Bridge:
     # --- parameters ----------------------------------------------------------------------
 
     def _values(self, overrides: list[Parameter] | None = None) -> dict[str, Any]:
-        values = {spec.name: self._node.get_parameter(spec.name).value
-                  for spec in NAV2_PARAMETERS}
-        for param in overrides or []:
-            if param.name in values:
-                values[param.name] = param.value
-        return values
+        return parameter_values(self._node, NAV2_PARAMETERS, overrides)
 
     def _validate_parameters(self, params: list[Parameter]) -> SetParametersResult:
         try:

@@ -11,12 +11,14 @@ start-up values and every later ``set_parameters``.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
+from rclpy.node import Node
+from rclpy.parameter import Parameter
 
 from lstm_planner_core.map_limits import MapLimits
 from lstm_planner_core.models import MODELS_PACKAGE, choose_model
@@ -295,3 +297,14 @@ def finite_value(values: Mapping[str, Any], name: str) -> float:
     if not math.isfinite(value):
         raise ValueError(f"{name} must be finite, got {value}")
     return value
+
+
+def parameter_values(node: Node, specs: Iterable[ParameterSpec],
+                     overrides: Iterable[Parameter] | None = None) -> dict[str, Any]:
+    """The current values of ``specs``' parameters on ``node``, with ``overrides`` (a change
+    being validated) applied to those among them."""
+    values = {spec.name: node.get_parameter(spec.name).value for spec in specs}
+    for param in overrides or []:
+        if param.name in values:
+            values[param.name] = param.value
+    return values

@@ -57,6 +57,7 @@ from lstm_planner_ros.parameters import (
     PlannerNodeSettings,
     default_values,
     model_load_hint,
+    parameter_values,
     planner_settings_from_values,
 )
 from lstm_planner_ros.plan_service import SPARE_THREADS, Admission, PlanWorker
@@ -159,11 +160,7 @@ class PlannerNode(Node):
 
     def _parameter_values(self, overrides: list[Parameter] | None = None) -> dict[str, Any]:
         """Current values of the planner parameters, with ``overrides`` applied."""
-        values = {spec.name: self.get_parameter(spec.name).value for spec in PLANNER_PARAMETERS}
-        for param in overrides or []:
-            if param.name in values:
-                values[param.name] = param.value
-        return values
+        return parameter_values(self, PLANNER_PARAMETERS, overrides)
 
     def _validate_parameters(self, params: list[Parameter]) -> SetParametersResult:
         """Accept a parameter change only if the resulting settings are valid."""
