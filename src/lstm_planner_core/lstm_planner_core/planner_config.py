@@ -4,7 +4,6 @@ options become it at the edges)."""
 from __future__ import annotations
 
 import enum
-import math
 from dataclasses import dataclass, field
 
 from lstm_planner_core.devices import valid_device
@@ -31,14 +30,6 @@ class NetworkMode(str, enum.Enum):
     AUTO = "auto"
     ALWAYS = "always"
     OFF = "off"
-
-
-def _positive_int(name: str, value: object) -> None:
-    require_int(value, name, PlannerConfigError)
-
-
-def _positive_float(name: str, value: object) -> None:
-    require_finite(value, name, PlannerConfigError, above=0.0)
 
 
 @dataclass(frozen=True)
@@ -90,31 +81,27 @@ class PlannerConfig:
     map_limits: MapLimits = field(default_factory=MapLimits)
 
     def __post_init__(self) -> None:
-        _positive_float("goal_tolerance_m", self.goal_tolerance_m)
+        require_finite(self.goal_tolerance_m, "goal_tolerance_m", PlannerConfigError, above=0.0)
         if self.max_recall_steps is not None:
-            _positive_int("max_recall_steps", self.max_recall_steps)
+            require_int(self.max_recall_steps, "max_recall_steps", PlannerConfigError)
         if not isinstance(self.blocking, BlockingConfig):
             raise PlannerConfigError(f"blocking must be a BlockingConfig, got {self.blocking!r}")
-        _positive_float("repair_time_budget_s", self.repair_time_budget_s)
+        require_finite(self.repair_time_budget_s, "repair_time_budget_s", PlannerConfigError,
+                       above=0.0)
         try:
             object.__setattr__(self, "network_mode", NetworkMode(self.network_mode))
         except ValueError as exc:
             raise PlannerConfigError(
                 f"network_mode must be one of {[m.value for m in NetworkMode]}, got "
                 f"{self.network_mode!r}") from exc
-        if isinstance(self.network_length_slack, bool) \
-                or not isinstance(self.network_length_slack, (int, float)) \
-                or not math.isfinite(self.network_length_slack) \
-                or self.network_length_slack < 0.0:
-            raise PlannerConfigError(
-                f"network_length_slack must be finite and >= 0, got "
-                f"{self.network_length_slack!r}")
+        require_finite(self.network_length_slack, "network_length_slack", PlannerConfigError,
+                       at_least=0.0)
         if not valid_device(self.device):
             raise PlannerConfigError(
                 f"device must be 'cpu', 'auto', 'cuda' or 'cuda:N', got {self.device!r}")
-        _positive_int("map_cache_size", self.map_cache_size)
-        _positive_int("map_cache_mb", self.map_cache_mb)
-        _positive_int("recall_threads", self.recall_threads)
+        require_int(self.map_cache_size, "map_cache_size", PlannerConfigError)
+        require_int(self.map_cache_mb, "map_cache_mb", PlannerConfigError)
+        require_int(self.recall_threads, "recall_threads", PlannerConfigError)
         if not isinstance(self.map_limits, MapLimits):
             raise PlannerConfigError(f"map_limits must be a MapLimits, got {self.map_limits!r}")
         try:
