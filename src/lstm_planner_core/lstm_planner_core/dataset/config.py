@@ -15,6 +15,7 @@ from lstm_planner_core.errors import LstmPlannerError
 from lstm_planner_core.expert import ExpertConfig
 from lstm_planner_core.occupancy_map import BlockingConfig, OccupancyMap
 from lstm_planner_core.queries import QUERY_REGIONS, QueryRegion
+from lstm_planner_core.validate import require_finite, require_int
 
 FORMAT_VERSION = 1
 MANIFEST_NAME = "manifest.json"
@@ -60,8 +61,7 @@ class DatasetConfig:
     def __post_init__(self) -> None:
         if not isinstance(self.expert, ExpertConfig):
             raise ValueError(f"expert must be an ExpertConfig, got {type(self.expert).__name__}")
-        if self.pairs_per_map <= 0:
-            raise ValueError(f"pairs_per_map must be > 0, got {self.pairs_per_map}")
+        require_int(self.pairs_per_map, "pairs_per_map", ValueError)
         try:  # the canonical name is stored (and hashed): an alias builds the same dataset
             region = QueryRegion.parse(self.pair_sampling)
         except ValueError:
@@ -71,12 +71,9 @@ class DatasetConfig:
         if self.node_filter not in NODE_FILTERS:
             raise ValueError(f"node_filter must be one of {NODE_FILTERS}, "
                              f"got {self.node_filter!r}")
-        if self.resample_nodes < 2:
-            raise ValueError(f"resample_nodes must be >= 2, got {self.resample_nodes}")
-        if self.workers < 0:
-            raise ValueError(f"workers must be >= 0, got {self.workers}")
-        if not np.isfinite(self.min_pair_distance_m) or self.min_pair_distance_m < 0.0:
-            raise ValueError("min_pair_distance_m must be finite and >= 0")
+        require_int(self.resample_nodes, "resample_nodes", ValueError, minimum=2)
+        require_int(self.workers, "workers", ValueError, minimum=0)
+        require_finite(self.min_pair_distance_m, "min_pair_distance_m", ValueError, at_least=0.0)
 
     def to_json(self) -> dict:
         """The configuration as plain JSON values (enums as their values)."""
