@@ -1,6 +1,7 @@
 """The scale-free network end to end: the teacher's steps, recall, evaluation, training
 (determinism, resume, overfitting one batch) and the `scale-free` commands."""
 
+import dataclasses
 import json
 import math
 
@@ -9,7 +10,7 @@ import pytest
 import torch
 
 from lstm_planner_core import cli
-from lstm_planner_core.collision import path_is_free_m
+from lstm_planner_core.collision import path_is_free_m, segments_blocked
 from lstm_planner_core.evaluate_families import reference_lengths
 from lstm_planner_core.occupancy_map import OccupancyMap
 from lstm_planner_core.paths import length_m
@@ -28,7 +29,7 @@ from lstm_planner_core.scale_free.data import (
 from lstm_planner_core.scale_free.evaluate import evaluate_map
 from lstm_planner_core.scale_free.network import ScaleFreeRecallNet
 from lstm_planner_core.scale_free.oracle import TeacherOracle, teacher_episodes
-from lstm_planner_core.scale_free.recall import ScaleFreeRecaller
+from lstm_planner_core.scale_free.recall import ScaleFreeRecaller, free_moves
 from lstm_planner_core.scale_free.train import (
     batch_tensors,
     load_checkpoint,
@@ -127,6 +128,40 @@ def test_the_step_limit_is_proportional_to_the_query():
     paths, reached = recaller.recall_m(occupancy, np.array([[1.0, 1.0]]),
                                        np.array([[1.5, 1.0]]))
     assert not reached[0] and len(paths[0]) == 1 + math.ceil(2 * 10 / 3) + 2
+
+
+def test_free_moves_keep_a_free_move_and_turn_a_colliding_one_to_the_nearest_free_one():
+    blocked = wall_map().blocked()
+    nodes = np.array([[10.5, 5.5], [18.5, 5.5], [19.5, 5.5], [19.5, 5.5]])
+    moves = np.array([[3.0, 0.0], [3.0, 0.0], [3.0, 0.0], [-3.0, 0.0]])
+    out, ok = free_moves(blocked, nodes, moves)
+    assert ok.all()
+    np.testing.assert_array_equal(out[[0, 3]], moves[[0, 3]])     # free: unchanged
+    assert not segments_blocked(blocked, nodes, nodes + out).any()
+    # into the wall: the nearest free end point of the fan, never longer than the move
+    np.testing.assert_allclose(out[1], [1.0, 0.0], atol=1e-12)    # a third of it, straight on
+    assert np.linalg.norm(out[2]) <= 3.0 + 1e-12 and out[2][0] < 0.5
+    # a node boxed in on every side has no free move
+    boxed = np.ones((5, 5), dtype=bool)
+    boxed[2, 2] = False
+    _, ok = free_moves(boxed, np.array([[2.5, 2.5]]), np.array([[3.0, 0.0]]))
+    assert not ok[0]
+
+
+def test_free_steps_recall_rounds_a_corner_the_straight_line_cuts():
+    occupancy = wall_map()
+    cell = lambda c, r: [(c + 0.5) * RES, (r + 0.5) * RES]   # noqa: E731
+    starts, goals = np.array([cell(18, 27)]), np.array([cell(24, 31)])
+    plain = ScaleFreeRecaller(straight_to_goal_net(), stop_on_collision=True)
+    free = ScaleFreeRecaller(straight_to_goal_net(), free_steps=True)
+    assert not evaluate_map(plain, occupancy, starts, goals, "wall", "test").success
+    paths, reached = free.recall_m(occupancy, starts, goals)
+    assert reached[0] and path_is_free_m(occupancy, paths[0])
+    np.testing.assert_array_equal(paths[0][[0, -1]], [starts[0], goals[0]])
+    # the setting travels in the network's config: a recaller reads it from there
+    net = straight_to_goal_net(dataclasses.replace(SMALL, free_steps=True))
+    assert ScaleFreeRecaller(net).free_steps and not ScaleFreeRecaller(
+        net, free_steps=False).free_steps
 
 
 def test_evaluation_on_a_wall_map_has_the_hand_checked_answer():
@@ -232,7 +267,6 @@ def test_the_scale_free_commands_build_train_and_evaluate(tmp_path, capsys):
 
 
 def test_fine_tuning_starts_from_the_checkpoint_and_refuses_a_mismatch(tiny_data, tmp_path):
-    import dataclasses
     config = TrainConfig(epochs=1, dagger_from_epoch=0, batch_episodes=4,
                          dagger_queries_per_map=2)
     train(tiny_data, SMALL, config, tmp_path / "a", progress=False)
@@ -241,7 +275,14 @@ def test_fine_tuning_starts_from_the_checkpoint_and_refuses_a_mismatch(tiny_data
                   init=tmp_path / "a" / "last.pt")
     # the first run's DAgger episodes are kept and a new round is added
     assert tuned["episodes"] > len(tiny_data.episodes) + len(base["dagger"]["map_index"])
-    with pytest.raises(ScaleFreeError, match="network config"):
+    # the recall's action mask is a setting, not a shape: a fine-tune may switch it on, and
+    # its checkpoint then recalls with it
+    masked = dataclasses.replace(SMALL, free_steps=True)
+    train(tiny_data, masked, config, tmp_path / "m", progress=False,
+          init=tmp_path / "a" / "model.pt")
+    assert load_network(tmp_path / "m" / "model.pt").config.free_steps
+    assert ScaleFreeRecaller(load_network(tmp_path / "m" / "model.pt")).free_steps
+    with pytest.raises(ScaleFreeError, match="network shape"):
         train(tiny_data, dataclasses.replace(SMALL, hidden_size=8), config, tmp_path / "c",
               progress=False, init=tmp_path / "a" / "last.pt")
     with pytest.raises(ScaleFreeError, match="step"):

@@ -18,6 +18,7 @@ MovingAI maps are for evaluation only; the network trains on procedural family m
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 from pathlib import Path
 
@@ -54,6 +55,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     train.add_argument("--seed", type=int, default=0)
     train.add_argument("--threads", type=int, default=1, help="torch threads")
     train.add_argument("--hidden", type=int, default=128, help="LSTM hidden size")
+    train.add_argument("--free-steps", action="store_true",
+                       help="recall (and DAgger) with the action mask: a colliding move is "
+                            "turned to the nearest free one")
     train.add_argument("--resume", type=Path, metavar="last.pt")
     train.add_argument("--init", type=Path, metavar="CKPT",
                        help="fine-tune from a checkpoint's weights (and a last.pt's DAgger "
@@ -129,8 +133,10 @@ def run_train(args: argparse.Namespace) -> int:
     elif args.init is not None:
         from lstm_planner_core.scale_free.config import config_from_dict
         network = config_from_dict(NetworkConfig, load_checkpoint(args.init)["network_config"])
+        network = dataclasses.replace(network, free_steps=args.free_steps)
     else:
-        network = NetworkConfig(hidden_size=args.hidden, step_cells=data.step_cells)
+        network = NetworkConfig(hidden_size=args.hidden, step_cells=data.step_cells,
+                                free_steps=args.free_steps)
     if args.resume is None:
         config = TrainConfig(epochs=args.epochs, batch_episodes=args.batch,
                              learning_rate=args.lr, dagger_from_epoch=args.dagger_from,

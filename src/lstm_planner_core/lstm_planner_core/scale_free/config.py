@@ -32,6 +32,10 @@ class NetworkConfig:
         feature_size: size of the encoded views.
         hidden_size: LSTM hidden size.
         lstm_layers: stacked LSTM layers.
+        free_steps: the recall's action mask: a move that would collide is turned or
+            shortened to the nearest free one (:func:`.recall.free_moves`), and the goal is
+            joined only over a free segment. A recall setting, not a weight: the network is
+            trained (DAgger) with the recall it is used with.
     """
 
     view_cells: int = 17
@@ -41,8 +45,11 @@ class NetworkConfig:
     feature_size: int = 128
     hidden_size: int = 128
     lstm_layers: int = 1
+    free_steps: bool = False
 
     def __post_init__(self) -> None:
+        if not isinstance(self.free_steps, bool):
+            raise ScaleFreeError(f"free_steps must be a bool, got {self.free_steps!r}")
         require_int(self.view_cells, "view_cells", ScaleFreeError, minimum=5)
         if self.view_cells % 2 != 1:
             raise ScaleFreeError(f"view_cells must be odd, got {self.view_cells}")

@@ -26,6 +26,51 @@ from lstm_planner_core.scale_free.data import step_limit
 from lstm_planner_core.scale_free.network import ScaleFreeRecallNet
 from lstm_planner_core.scale_free.views import PyramidBank, scalar_features
 
+_FAN_ANGLES = np.deg2rad(np.array([a for k in range(1, 13) for a in (15.0 * k, -15.0 * k)]))
+_FAN_SCALES = (1.0, 2.0 / 3.0, 1.0 / 3.0)
+
+
+def free_moves(blocked: np.ndarray, nodes_cell: np.ndarray,
+               moves_cell: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The network's moves ``[K, 2]`` (cells) from ``nodes`` ``[K, 2]``, each replaced by the
+    closest collision-free move of a fan around it when it collides (the exact rule).
+
+    The fan turns the move by 15-180 degrees either way, at its full length and at 2/3 and 1/3
+    of it, and keeps the candidate nearest the network's end point. This is the recall's
+    action mask: the network sees the cells it steps over, and a step into a wall is never a
+    move it may take.
+
+    Returns:
+        (moves float64 ``[K, 2]``, bool ``[K]`` a free move exists).
+    """
+    nodes = np.asarray(nodes_cell, dtype=np.float64).reshape(-1, 2)
+    moves = np.asarray(moves_cell, dtype=np.float64).reshape(-1, 2).copy()
+    hit = segments_blocked(blocked, nodes, nodes + moves)
+    ok = ~hit
+    rows = np.flatnonzero(hit)
+    if rows.size == 0:
+        return moves, ok
+    base = moves[rows]
+    length = np.maximum(np.linalg.norm(base, axis=1), 1e-9)
+    angle = np.arctan2(base[:, 1], base[:, 0])
+    cands = []
+    for scale in _FAN_SCALES:
+        turned = angle[:, None] + (np.concatenate([[0.0], _FAN_ANGLES]) if scale < 1.0
+                                   else _FAN_ANGLES)[None, :]
+        r = (length * scale)[:, None]
+        cands.append(np.stack([r * np.cos(turned), r * np.sin(turned)], axis=-1))
+    cand = np.concatenate(cands, axis=1)                         # [H, M, 2]
+    h, m = cand.shape[:2]
+    free = ~segments_blocked(blocked, np.repeat(nodes[rows], m, axis=0),
+                             (nodes[rows][:, None, :] + cand).reshape(-1, 2)).reshape(h, m)
+    cost = np.where(free, np.linalg.norm(cand - base[:, None, :], axis=-1), np.inf)
+    best = np.argmin(cost, axis=1)
+    found = np.isfinite(cost[np.arange(h), best])
+    moves[rows[found]] = cand[np.arange(h), best][found]
+    ok[rows[found]] = True
+    return moves, ok
+
+
 Teacher = Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]
 """(rows ``[K]``, nodes ``[K, 2]``) -> (teacher steps ``[K, 2]`` cells, valid ``[K]``)."""
 
@@ -53,9 +98,14 @@ def recall_cells(net: ScaleFreeRecallNet, bank: PyramidBank, map_index: int,
                  blocked: np.ndarray, starts_cell: np.ndarray, goals_cell: np.ndarray,
                  max_steps: np.ndarray, stop_on_collision: bool = True,
                  teacher: Teacher | None = None, teacher_share: float = 0.0,
-                 rng: np.random.Generator | None = None) -> RecallBatch:
+                 rng: np.random.Generator | None = None,
+                 free_steps: bool = False) -> RecallBatch:
     """Recall from every start ``[N, 2]`` to its goal ``[N, 2]`` (cells of map ``map_index``
-    of ``bank``, whose blocked mask is ``blocked``), at most ``max_steps[i]`` steps each."""
+    of ``bank``, whose blocked mask is ``blocked``), at most ``max_steps[i]`` steps each.
+
+    With ``free_steps`` every move passes :func:`free_moves` (a colliding move is turned or
+    shortened to the nearest free one; none free ends the query) and the goal is joined only
+    when the joining segment is free."""
     starts = np.asarray(starts_cell, dtype=np.float64).reshape(-1, 2)
     goals = np.asarray(goals_cell, dtype=np.float64).reshape(-1, 2)
     n = starts.shape[0]
@@ -74,6 +124,9 @@ def recall_cells(net: ScaleFreeRecallNet, bank: PyramidBank, map_index: int,
     t = 0
     while True:
         close = active & (np.linalg.norm(goals - nodes, axis=1) <= step)
+        if free_steps and close.any():
+            near = np.flatnonzero(close)
+            close[near[segments_blocked(blocked, nodes[near], goals[near])]] = False
         for i in np.flatnonzero(close).tolist():
             paths[i].append(goals[i].copy())
         reached |= close
@@ -98,9 +151,13 @@ def recall_cells(net: ScaleFreeRecallNet, bank: PyramidBank, map_index: int,
             for j, i in enumerate(rows[valid].tolist()):
                 labels[i].append(label[valid][j])
             move, rows = move[valid], rows[valid]
+        if free_steps:
+            move, free = free_moves(blocked, nodes[rows], move)
+            hit = ~free
         new = nodes[rows] + move
-        hit = segments_blocked(blocked, nodes[rows], new) if stop_on_collision \
-            else np.zeros(rows.size, dtype=bool)
+        if not free_steps:
+            hit = segments_blocked(blocked, nodes[rows], new) if stop_on_collision \
+                else np.zeros(rows.size, dtype=bool)
         for j, i in enumerate(rows.tolist()):
             executed[i].append(move[j])
             paths[i].append(new[j])
@@ -115,14 +172,16 @@ def recall_cells(net: ScaleFreeRecallNet, bank: PyramidBank, map_index: int,
 
 
 class ScaleFreeRecaller:
-    """Recall in world metres with a trained :class:`ScaleFreeRecallNet`."""
+    """Recall in world metres with a trained :class:`ScaleFreeRecallNet` (``free_steps``:
+    the network's own :attr:`NetworkConfig.free_steps` unless given)."""
 
     attempts = 1
     _EXTRAS_KEY = "scale_free_bank"
 
     def __init__(self, net: ScaleFreeRecallNet, max_steps_factor: float = 3.0,
-                 stop_on_collision: bool = False) -> None:
+                 stop_on_collision: bool = False, free_steps: bool | None = None) -> None:
         self.net = net.eval()
+        self.free_steps = net.config.free_steps if free_steps is None else bool(free_steps)
         self.max_steps_factor = float(max_steps_factor)
         self.stop_on_collision = stop_on_collision
 
@@ -138,7 +197,8 @@ class ScaleFreeRecaller:
         limits = step_limit(starts_cell, goals_cell, self.net.config.step_cells,
                             self.max_steps_factor)
         return recall_cells(self.net, bank, 0, blocked, starts_cell, goals_cell, limits,
-                            stop_on_collision=self.stop_on_collision)
+                            stop_on_collision=self.stop_on_collision,
+                            free_steps=self.free_steps)
 
     def recall_m(self, occupancy: OccupancyMap, starts_m: np.ndarray, goals_m: np.ndarray,
                  blocking: BlockingConfig = BlockingConfig(),

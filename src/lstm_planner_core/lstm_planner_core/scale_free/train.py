@@ -7,7 +7,8 @@ the teacher, so recall also reaches the later parts of long routes), labels ever
 visited with the teacher's step there (:mod:`.oracle`) and adds those episodes for good: the
 network learns to recover from its own errors (exposure bias). The loss is the mean squared
 error of the displacement in step units over every step; the learning rate decays from
-``learning_rate`` to a tenth of it along a cosine over the epochs.
+``learning_rate`` to a tenth of it along a cosine over the epochs. DAgger recalls with the
+network's own :attr:`NetworkConfig.free_steps`, so it labels the nodes that recall visits.
 
 Determinism: the weights come from ``torch.manual_seed(seed)``; every epoch's batch order and
 DAgger queries from generators seeded with ``(seed, epoch)``. A run directory holds
@@ -19,6 +20,7 @@ episodes: ``--resume`` continues at the next epoch) and ``log.csv``.
 from __future__ import annotations
 
 import csv
+import dataclasses
 import math
 import time
 from pathlib import Path
@@ -127,7 +129,7 @@ def dagger_round(net: ScaleFreeRecallNet, data: TrainingData, bank: PyramidBank,
         limits = step_limit(starts, goals, step, train.max_steps_factor)
         batch = recall_cells(net, bank, m, oracle.blocked, starts, goals, limits,
                              teacher=teacher, teacher_share=train.dagger_teacher_share,
-                             rng=rng)
+                             rng=rng, free_steps=net.config.free_steps)
         for i in range(len(starts)):
             labels = batch.labels_cell[i]
             total += 1
@@ -212,8 +214,9 @@ def train(data: TrainingData, network: NetworkConfig, config: TrainConfig, out_d
     metrics: dict[str, Any] = {}
     if init is not None and resume is None:
         state = load_checkpoint(init)
-        if config_from_dict(NetworkConfig, state["network_config"]) != network:
-            raise ScaleFreeError(f"{init} holds another network config than this run's")
+        shape = config_from_dict(NetworkConfig, state["network_config"])
+        if dataclasses.replace(shape, free_steps=network.free_steps) != network:
+            raise ScaleFreeError(f"{init} holds another network shape than this run's")
         net.load_state_dict(state["state_dict"])
         if "dagger" in state:
             dagger = EpisodeSet.from_arrays({k: v.numpy() for k, v in state["dagger"].items()})
