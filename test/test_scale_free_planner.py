@@ -15,7 +15,13 @@ from lstm_planner_core.occupancy_map import OccupancyMap
 from lstm_planner_core.planner import LearnedPlanner, ModelLoadError, PlannerConfig
 from lstm_planner_core.planner_types import PlanStatus
 from lstm_planner_core.proposer import NetworkProposer
-from lstm_planner_core.scale_free.attempts import SYMMETRIES, GridSymmetry, SymmetricScaleFree
+from lstm_planner_core.scale_free.attempts import (
+    ATTEMPTS,
+    SYMMETRIES,
+    Attempt,
+    GridSymmetry,
+    SymmetricScaleFree,
+)
 from lstm_planner_core.scale_free.config import DataConfig, NetworkConfig, TrainConfig
 from lstm_planner_core.scale_free.network import ScaleFreeRecallNet
 from lstm_planner_core.scale_free.recall import ScaleFreeRecaller
@@ -93,7 +99,8 @@ def test_the_eight_symmetries_map_grids_and_points_alike_and_invert() -> None:
 
 def test_the_first_attempt_is_the_plain_recall_and_every_symmetry_maps_back() -> None:
     """A network that steps straight at the goal is equivariant: under every symmetry its path
-    mapped back is the first attempt's (which is the plain recall), up to rounding."""
+    mapped back is the first attempt's (which is the plain recall), up to rounding; recalled
+    from the goal, it is the same straight line, start first."""
     from test_scale_free_recall import straight_to_goal_net
 
     recaller = ScaleFreeRecaller(straight_to_goal_net(SMALL))
@@ -104,9 +111,18 @@ def test_the_first_attempt_is_the_plain_recall_and_every_symmetry_maps_back() ->
     first = proposer.propose(context, STARTS, GOALS, attempt=0)
     for a, b in zip(plain, first):
         np.testing.assert_array_equal(a, b)
+    assert [a.reverse for a in ATTEMPTS] == [False, True] * 4
+    assert ATTEMPTS[0] == Attempt(GridSymmetry(), False)
     for k in range(1, 8):
         for a, b in zip(first, proposer.propose(context, STARTS, GOALS, attempt=k)):
-            np.testing.assert_allclose(b, a, atol=1e-9)
+            if not ATTEMPTS[k].reverse:
+                np.testing.assert_allclose(b, a, atol=1e-9)
+                continue
+            np.testing.assert_array_equal(b[[0, -1]], a[[0, -1]])
+            direction = (a[-1] - a[0]) / np.linalg.norm(a[-1] - a[0])
+            off_line = np.cross(direction, b - a[0])
+            np.testing.assert_allclose(off_line, 0.0, atol=1e-6)     # float32 steps
+            assert (np.diff(b @ direction) > 0).all()      # start to goal, node by node
 
 
 def test_a_recall_out_of_steps_proposes_nothing(model_dir: Path) -> None:

@@ -288,3 +288,42 @@ def test_fine_tuning_starts_from_the_checkpoint_and_refuses_a_mismatch(tiny_data
     with pytest.raises(ScaleFreeError, match="step"):
         train(tiny_data, dataclasses.replace(SMALL, step_cells=2.0), config, tmp_path / "d",
               progress=False)
+
+
+def test_episodes_under_every_symmetry_stay_free_and_the_identity_is_the_episode(tiny_data):
+    from lstm_planner_core.collision import polyline_blocked
+    from lstm_planner_core.scale_free.attempts import SYMMETRIES
+    from lstm_planner_core.scale_free.augment import symmetric_bank, transformed_episodes
+    masks = [m.blocked() for m in tiny_data.maps]
+    shapes = [b.shape for b in masks]
+    episodes = tiny_data.episodes
+    chosen = np.arange(len(episodes))
+    same = transformed_episodes(episodes, chosen, np.zeros(len(episodes), int), shapes)
+    for name in ("map_index", "goals_cell", "offsets", "nodes_cell", "targets_cell",
+                 "previous_cell"):
+        np.testing.assert_allclose(getattr(same, name), getattr(episodes, name), atol=1e-12)
+    bank = symmetric_bank(masks, SMALL)
+    assert len(bank.shapes) == 8 * len(masks)
+    for s, symmetry in enumerate(SYMMETRIES):
+        moved = transformed_episodes(episodes, chosen, np.full(len(episodes), s), shapes)
+        for e in range(len(moved)):
+            m = int(episodes.map_index[e])
+            assert moved.map_index[e] == s * len(masks) + m
+            assert bank.shapes[moved.map_index[e]] == symmetry.grid(masks[m]).shape
+            rows = slice(moved.offsets[e], moved.offsets[e + 1])
+            path = np.concatenate([moved.nodes_cell[rows],
+                                   moved.nodes_cell[rows][-1:] + moved.targets_cell[rows][-1:]])
+            assert not polyline_blocked(symmetry.grid(masks[m]), path).any()
+            np.testing.assert_allclose(path[-1], moved.goals_cell[e], atol=1e-9)
+            np.testing.assert_allclose(np.linalg.norm(moved.targets_cell[rows], axis=1),
+                                       np.linalg.norm(episodes.targets_cell[rows], axis=1))
+
+
+def test_training_under_the_symmetries_is_deterministic(tiny_data, tmp_path):
+    config = TrainConfig(epochs=1, dagger_from_epoch=1, batch_episodes=4, symmetries=True)
+    a = train(tiny_data, SMALL, config, tmp_path / "a", progress=False)
+    b = train(tiny_data, SMALL, config, tmp_path / "b", progress=False)
+    plain = train(tiny_data, SMALL, dataclasses.replace(config, symmetries=False),
+                  tmp_path / "c", progress=False)
+    assert a["loss"] == b["loss"] and a["loss"] != plain["loss"]
+    assert load_checkpoint(tmp_path / "a" / "model.pt")["train_config"]["symmetries"] is True

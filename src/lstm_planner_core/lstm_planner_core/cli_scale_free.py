@@ -55,9 +55,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     train.add_argument("--seed", type=int, default=0)
     train.add_argument("--threads", type=int, default=1, help="torch threads")
     train.add_argument("--hidden", type=int, default=128, help="LSTM hidden size")
-    train.add_argument("--free-steps", action="store_true",
+    train.add_argument("--free-steps", action=argparse.BooleanOptionalAction, default=None,
                        help="recall (and DAgger) with the action mask: a colliding move is "
-                            "turned to the nearest free one")
+                            "turned to the nearest free one (default: off, or as the --init "
+                            "checkpoint has it)")
+    train.add_argument("--symmetries", action="store_true",
+                       help="draw every training episode under a random grid symmetry "
+                            "(mirrors, transpose) of its map")
     train.add_argument("--resume", type=Path, metavar="last.pt")
     train.add_argument("--init", type=Path, metavar="CKPT",
                        help="fine-tune from a checkpoint's weights (and a last.pt's DAgger "
@@ -133,16 +137,18 @@ def run_train(args: argparse.Namespace) -> int:
     elif args.init is not None:
         from lstm_planner_core.scale_free.config import config_from_dict
         network = config_from_dict(NetworkConfig, load_checkpoint(args.init)["network_config"])
-        network = dataclasses.replace(network, free_steps=args.free_steps)
+        if args.free_steps is not None:
+            network = dataclasses.replace(network, free_steps=args.free_steps)
     else:
         network = NetworkConfig(hidden_size=args.hidden, step_cells=data.step_cells,
-                                free_steps=args.free_steps)
+                                free_steps=bool(args.free_steps))
     if args.resume is None:
         config = TrainConfig(epochs=args.epochs, batch_episodes=args.batch,
                              learning_rate=args.lr, dagger_from_epoch=args.dagger_from,
                              dagger_queries_per_map=args.dagger_queries,
                              dagger_teacher_share=args.dagger_teacher_share,
-                             seed=args.seed, threads=args.threads)
+                             seed=args.seed, threads=args.threads,
+                             symmetries=args.symmetries)
     metrics = train(data, network, config, args.out, resume=args.resume,
                     progress=not args.no_progress, init=args.init)
     print(f"epoch {metrics.get('epoch')}: loss {metrics.get('loss', float('nan')):.5f}; "

@@ -1,10 +1,13 @@
-"""More than one proposal per query: recall again on the map mirrored or transposed.
+"""More than one proposal per query: recall again from the goal, or on the map mirrored.
 
 The scale-free network is not equivariant to the grid's symmetries, so the same query recalled
 on the mirrored or transposed map (start and goal alike, the path mapped back) is a different
-proposal, and often a free one where the first collided. The planner asks attempt ``k`` only
-for the queries whose earlier proposals collided (:mod:`lstm_planner_core.planner`), as it
-does for the paper's network (:mod:`lstm_planner_core.symmetric_recall`).
+proposal, and often a free one where the first collided. Nor is it symmetric in time: recalled
+from the goal to the start (the path then reversed), a query meets other dead ends than from
+the start, so :data:`ATTEMPTS` alternates the two directions over the first four symmetries.
+The planner asks attempt ``k`` only for the queries whose earlier proposals collided
+(:mod:`lstm_planner_core.planner`), as it does for the paper's network
+(:mod:`lstm_planner_core.symmetric_recall`).
 
 The eight symmetries act on a grid of ``rows x cols`` cells and on continuous cell coordinates
 ``(x, y)`` (``x`` along columns): an optional transpose (``(x, y) -> (y, x)``, the grid
@@ -70,7 +73,22 @@ class GridSymmetry:
 SYMMETRIES: tuple[GridSymmetry, ...] = tuple(
     GridSymmetry(t, mx, my) for t in (False, True) for mx, my in
     ((False, False), (True, False), (False, True), (True, True)))
-MAX_ATTEMPTS = len(SYMMETRIES)
+
+
+@dataclass(frozen=True)
+class Attempt:
+    """One proposal of a query: recall on the map under ``symmetry``, from the goal to the
+    start when ``reverse`` (the path is then reversed)."""
+
+    symmetry: GridSymmetry
+    reverse: bool = False
+
+
+ATTEMPTS: tuple[Attempt, ...] = tuple(
+    Attempt(SYMMETRIES[k], reverse) for k in range(4) for reverse in (False, True))
+"""The planner's attempts in order: the plain recall, the same query from the goal, then both
+directions on the map mirrored in x, in y, and turned half way."""
+MAX_ATTEMPTS = len(ATTEMPTS)
 
 
 @contextmanager
@@ -90,9 +108,8 @@ def _torch_threads(n: int) -> Iterator[None]:
 
 class SymmetricScaleFree:
     """A :class:`lstm_planner_core.proposer.PathProposer` of the scale-free network with
-    ``attempts`` proposals per query: attempt ``k`` recalls on the map under
-    :data:`SYMMETRIES` ``[k]`` (each transformed map's pyramid kept in the map context), on one
-    torch thread."""
+    ``attempts`` proposals per query: attempt ``k`` is :data:`ATTEMPTS` ``[k]`` (each
+    transformed map's pyramid kept in the map context), on one torch thread."""
 
     _EXTRAS_KEY = "scale_free_symmetric"
     recall_step_cost = 5000.0
@@ -110,13 +127,14 @@ class SymmetricScaleFree:
     def net(self) -> Any:
         return self.recaller.net
 
-    def _transformed(self, context: Any, attempt: int) -> tuple[np.ndarray, PyramidBank]:
+    def _transformed(self, context: Any, symmetry: GridSymmetry
+                     ) -> tuple[np.ndarray, PyramidBank]:
         cache = context.extras.setdefault(self._EXTRAS_KEY, {})
-        entry = cache.get(attempt)
+        entry = cache.get(symmetry)
         if entry is None:
-            blocked = SYMMETRIES[attempt].grid(np.asarray(context.blocked))
+            blocked = symmetry.grid(np.asarray(context.blocked))
             entry = (blocked, self.recaller.bank(blocked))
-            cache[attempt] = entry
+            cache[symmetry] = entry
         return entry
 
     def propose(self, context: Any, starts_m: np.ndarray, goals_m: np.ndarray,
@@ -125,14 +143,16 @@ class SymmetricScaleFree:
         steps before the goal proposes NaN (the planner's check refuses it)."""
         if not 0 <= attempt < self.attempts:
             raise ValueError(f"attempt must be in 0..{self.attempts - 1}, got {attempt}")
-        symmetry = SYMMETRIES[attempt]
+        symmetry, reverse = ATTEMPTS[attempt].symmetry, ATTEMPTS[attempt].reverse
         occupancy = context.occupancy
         shape = (occupancy.height_cells, occupancy.width_cells)
         starts_m = np.asarray(starts_m, dtype=np.float64).reshape(-1, 2)
         goals_m = np.asarray(goals_m, dtype=np.float64).reshape(-1, 2)
-        blocked, bank = self._transformed(context, attempt)
+        blocked, bank = self._transformed(context, symmetry)
         starts = symmetry.points(occupancy.world_to_cell(starts_m), shape)
         goals = symmetry.points(occupancy.world_to_cell(goals_m), shape)
+        if reverse:
+            starts, goals = goals, starts
         with _torch_threads(1):
             batch = self.recaller.recall(blocked, bank, starts, goals)
         paths = []
@@ -143,9 +163,12 @@ class SymmetricScaleFree:
                 paths.append(np.full((2, 2), np.nan))
                 continue
             world = occupancy.cell_to_world(symmetry.inverse_points(cells, shape))
+            if reverse:
+                world = world[::-1].copy()
             world[0], world[-1] = starts_m[i], goals_m[i]
             paths.append(world)
         return paths
 
 
-__all__ = ["GridSymmetry", "MAX_ATTEMPTS", "SYMMETRIES", "SymmetricScaleFree"]
+__all__ = ["ATTEMPTS", "Attempt", "GridSymmetry", "MAX_ATTEMPTS", "SYMMETRIES",
+           "SymmetricScaleFree"]

@@ -142,6 +142,8 @@ class TrainConfig:
         max_steps_factor: recall step limit as a multiple of the octile distance in steps.
         seed: seeds the weights and the draws of every epoch.
         threads: torch threads.
+        symmetries: draw every training episode under a random one of the grid's eight
+            symmetries (:mod:`.augment`; DAgger recalls on the maps themselves).
     """
 
     epochs: int = 12
@@ -155,8 +157,11 @@ class TrainConfig:
     max_steps_factor: float = 3.0
     seed: int = 0
     threads: int = 1
+    symmetries: bool = False
 
     def __post_init__(self) -> None:
+        if not isinstance(self.symmetries, bool):
+            raise ScaleFreeError(f"symmetries must be a bool, got {self.symmetries!r}")
         require_int(self.epochs, "epochs", ScaleFreeError)
         require_int(self.batch_episodes, "batch_episodes", ScaleFreeError)
         require_finite(self.learning_rate, "learning_rate", ScaleFreeError, above=0.0)

@@ -28,6 +28,9 @@ from lstm_planner_core.scale_free.views import PyramidBank, scalar_features
 
 _FAN_ANGLES = np.deg2rad(np.array([a for k in range(1, 13) for a in (15.0 * k, -15.0 * k)]))
 _FAN_SCALES = (1.0, 2.0 / 3.0, 1.0 / 3.0)
+_GRID_DIRECTIONS = np.array([[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0], [0.0, -1.0]]
+                            + [[c, d] for c in (0.5 ** 0.5, -(0.5 ** 0.5))
+                               for d in (0.5 ** 0.5, -(0.5 ** 0.5))])
 
 
 def free_moves(blocked: np.ndarray, nodes_cell: np.ndarray,
@@ -36,9 +39,9 @@ def free_moves(blocked: np.ndarray, nodes_cell: np.ndarray,
     closest collision-free move of a fan around it when it collides (the exact rule).
 
     The fan turns the move by 15-180 degrees either way, at its full length and at 2/3 and 1/3
-    of it, and keeps the candidate nearest the network's end point. This is the recall's
-    action mask: the network sees the cells it steps over, and a step into a wall is never a
-    move it may take.
+    of it, and adds the eight grid directions at those lengths; the candidate nearest the
+    network's end point is kept. This is the recall's action mask: the network sees the cells
+    it steps over, and a step into a wall is never a move it may take.
 
     Returns:
         (moves float64 ``[K, 2]``, bool ``[K]`` a free move exists).
@@ -59,6 +62,9 @@ def free_moves(blocked: np.ndarray, nodes_cell: np.ndarray,
                                    else _FAN_ANGLES)[None, :]
         r = (length * scale)[:, None]
         cands.append(np.stack([r * np.cos(turned), r * np.sin(turned)], axis=-1))
+        # the eight grid directions too: a corridor one cell wide is only free along its axis
+        r = np.broadcast_to((length * scale)[:, None, None], (rows.size, 8, 1))
+        cands.append(r * _GRID_DIRECTIONS[None])
     cand = np.concatenate(cands, axis=1)                         # [H, M, 2]
     h, m = cand.shape[:2]
     free = ~segments_blocked(blocked, np.repeat(nodes[rows], m, axis=0),

@@ -5,9 +5,10 @@ sees the teacher's nodes). From ``dagger_from_epoch`` on, each epoch first recal
 on fresh queries of every training map (a share ``dagger_teacher_share`` of the steps follows
 the teacher, so recall also reaches the later parts of long routes), labels every node it
 visited with the teacher's step there (:mod:`.oracle`) and adds those episodes for good: the
-network learns to recover from its own errors (exposure bias). The loss is the mean squared
-error of the displacement in step units over every step; the learning rate decays from
-``learning_rate`` to a tenth of it along a cosine over the epochs. DAgger recalls with the
+network learns to recover from its own errors (exposure bias). With ``symmetries`` each batch
+draws every episode under a random grid symmetry of its map (:mod:`.augment`). The loss is the
+mean squared error of the displacement in step units over every step; the learning rate decays
+from ``learning_rate`` to a tenth of it along a cosine over the epochs. DAgger recalls with the
 network's own :attr:`NetworkConfig.free_steps`, so it labels the nodes that recall visits.
 
 Determinism: the weights come from ``torch.manual_seed(seed)``; every epoch's batch order and
@@ -31,6 +32,7 @@ import torch
 from tqdm import tqdm
 
 from lstm_planner_core.queries import QueryRegion, QuerySamplingError, sample_queries
+from lstm_planner_core.scale_free.augment import symmetric_bank, transformed_episodes
 from lstm_planner_core.scale_free.config import (
     DataConfig,
     NetworkConfig,
@@ -206,8 +208,11 @@ def train(data: TrainingData, network: NetworkConfig, config: TrainConfig, out_d
     net = ScaleFreeRecallNet(network)
     optimiser = torch.optim.Adam(net.parameters(), lr=config.learning_rate,
                                  weight_decay=config.weight_decay)
-    bank = PyramidBank([m.blocked() for m in data.maps], network.pool_factors,
-                       network.view_cells)
+    masks = [m.blocked() for m in data.maps]
+    shapes = [(int(b.shape[0]), int(b.shape[1])) for b in masks]
+    # with the symmetries, index m of the bank is still map m itself (the identity comes first)
+    bank = symmetric_bank(masks, network) if config.symmetries else \
+        PyramidBank(masks, network.pool_factors, network.view_cells)
     episodes = data.episodes
     dagger = EpisodeSet.empty()
     first_epoch = 0
@@ -250,7 +255,12 @@ def train(data: TrainingData, network: NetworkConfig, config: TrainConfig, out_d
         batches = epoch_batches(current.lengths, config.batch_episodes, rng)
         bar = tqdm(batches, desc=f"epoch {epoch}", disable=not progress, leave=False)
         for chosen in bar:
-            batch = batch_tensors(bank, current, chosen, network.step_cells)
+            if config.symmetries:
+                drawn = transformed_episodes(current, chosen,
+                                             rng.integers(0, 8, size=len(chosen)), shapes)
+                batch = batch_tensors(bank, drawn, np.arange(len(chosen)), network.step_cells)
+            else:
+                batch = batch_tensors(bank, current, chosen, network.step_cells)
             loss = sequence_loss(net, batch)
             optimiser.zero_grad()
             loss.backward()
