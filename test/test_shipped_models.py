@@ -116,8 +116,9 @@ def test_the_planner_recalls_with_the_models_own_settings() -> None:
 
 def test_the_scale_free_model_keeps_its_floor_on_unseen_family_maps() -> None:
     """models/scale_free, network only at the planner's 8 attempts, on unseen 200-cell family
-    maps (seeds of the evaluation, above every training seed): its recorded 95%, 100% and 30%
-    with margin, and a mean above models/general's 55% on the same queries."""
+    maps (seeds of the evaluation, above every training seed): its recorded 100%, 100% and 85%
+    with margin (the version before the action mask had 95%, 100% and 30%), and a mean well
+    above models/general's 55% on the same queries."""
     from lstm_planner_core.evaluate_families import FamilyEvalConfig, evaluate_families
     from lstm_planner_core.scale_free.attempts import SymmetricScaleFree
 
@@ -126,5 +127,5 @@ def test_the_scale_free_model_keeps_its_floor_on_unseen_family_maps() -> None:
     config = FamilyEvalConfig(families=("cave", "warehouse", "clutter"), maps_per_family=1,
                               size_cells=200, pairs=20, attempts=(8,))
     rates = {r.family: r.results[0].solved_rate for r in evaluate_families(planner, config)}
-    assert rates["cave"] >= 0.85 and rates["warehouse"] >= 0.9 and rates["clutter"] >= 0.2
-    assert np.mean(list(rates.values())) >= 0.65
+    assert rates["cave"] >= 0.9 and rates["warehouse"] >= 0.9 and rates["clutter"] >= 0.6
+    assert np.mean(list(rates.values())) >= 0.85
