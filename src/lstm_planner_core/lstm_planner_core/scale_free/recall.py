@@ -26,8 +26,11 @@ from lstm_planner_core.scale_free.data import step_limit
 from lstm_planner_core.scale_free.network import ScaleFreeRecallNet
 from lstm_planner_core.scale_free.views import PyramidBank, scalar_features
 
-_FAN_ANGLES = np.deg2rad(np.array([a for k in range(1, 13) for a in (15.0 * k, -15.0 * k)]))
-_FAN_SCALES = (1.0, 2.0 / 3.0, 1.0 / 3.0)
+_TURNS = np.deg2rad(np.array([a for k in range(1, 13) for a in (15.0 * k, -15.0 * k)]))
+# (share of the move's length, turns tried at it): the full-length move straight on is the one
+# that collided, shorter ones may go straight on
+_FAN = ((1.0, _TURNS), (2.0 / 3.0, np.concatenate([[0.0], _TURNS])),
+        (1.0 / 3.0, np.concatenate([[0.0], _TURNS])))
 _GRID_DIRECTIONS = np.array([[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0], [0.0, -1.0]]
                             + [[c, d] for c in (0.5 ** 0.5, -(0.5 ** 0.5))
                                for d in (0.5 ** 0.5, -(0.5 ** 0.5))])
@@ -57,14 +60,12 @@ def free_moves(blocked: np.ndarray, nodes_cell: np.ndarray,
     length = np.maximum(np.linalg.norm(base, axis=1), 1e-9)
     angle = np.arctan2(base[:, 1], base[:, 0])
     cands = []
-    for scale in _FAN_SCALES:
-        turned = angle[:, None] + (np.concatenate([[0.0], _FAN_ANGLES]) if scale < 1.0
-                                   else _FAN_ANGLES)[None, :]
-        r = (length * scale)[:, None]
-        cands.append(np.stack([r * np.cos(turned), r * np.sin(turned)], axis=-1))
+    for scale, turns in _FAN:
+        turned = angle[:, None] + turns[None, :]
+        radius = (length * scale)[:, None, None]                # [H, 1, 1]
+        cands.append(radius * np.stack([np.cos(turned), np.sin(turned)], axis=-1))
         # the eight grid directions too: a corridor one cell wide is only free along its axis
-        r = np.broadcast_to((length * scale)[:, None, None], (rows.size, 8, 1))
-        cands.append(r * _GRID_DIRECTIONS[None])
+        cands.append(radius * _GRID_DIRECTIONS[None])
     cand = np.concatenate(cands, axis=1)                         # [H, M, 2]
     h, m = cand.shape[:2]
     free = ~segments_blocked(blocked, np.repeat(nodes[rows], m, axis=0),
@@ -160,10 +161,11 @@ def recall_cells(net: ScaleFreeRecallNet, bank: PyramidBank, map_index: int,
         if free_steps:
             move, free = free_moves(blocked, nodes[rows], move)
             hit = ~free
+        elif stop_on_collision:
+            hit = segments_blocked(blocked, nodes[rows], nodes[rows] + move)
+        else:
+            hit = np.zeros(rows.size, dtype=bool)
         new = nodes[rows] + move
-        if not free_steps:
-            hit = segments_blocked(blocked, nodes[rows], new) if stop_on_collision \
-                else np.zeros(rows.size, dtype=bool)
         for j, i in enumerate(rows.tolist()):
             executed[i].append(move[j])
             paths[i].append(new[j])
