@@ -151,7 +151,7 @@ class NetworkProposer:
 def load_proposer(path: str | Path, config: PlannerConfig = PlannerConfig()) -> PathProposer:
     """The network stage of the model in directory (or checkpoint file) ``path``: the CAE +
     LSTM of the paper's design (:class:`NetworkProposer`), or the scale-free recall network
-    with its eight grid symmetries as attempts
+    with its eight attempts, from either end of the query on four grid symmetries
     (:class:`lstm_planner_core.scale_free.attempts.SymmetricScaleFree`), told apart by the
     checkpoint's own ``format``.
 
