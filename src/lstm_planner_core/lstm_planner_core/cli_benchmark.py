@@ -49,8 +49,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         help="RRT*'s fixed wall time per query")
     parser.add_argument("--seed", type=int, default=0, help="seeds the queries and OMPL")
     parser.add_argument("--device", default="cpu", help="torch device for the CAE")
-    from lstm_planner_core.cli_plan import add_attempts_argument
+    from lstm_planner_core.cli_plan import add_attempts_argument, add_route_argument
     add_attempts_argument(parser)
+    add_route_argument(parser)
     parser.add_argument("--out-dir", type=Path, default=Path("benchmark"), metavar="DIR",
                         help="where benchmark.md/.png/.json/.log go")
     parser.set_defaults(func=run)
@@ -159,6 +160,7 @@ def _planner(args: argparse.Namespace) -> tuple[Path, Any]:
     model_dir = args.model if args.model is not None else default_model_dir()
     try:
         return model_dir, LearnedPlanner.from_model_dir(model_dir, PlannerConfig(
-            device=args.device, network_attempts=args.attempts))
+            device=args.device, network_attempts=args.attempts,
+            coarse_route=args.coarse_route))
     except (ModelLoadError, PlannerConfigError) as exc:
         raise UserError(str(exc)) from exc

@@ -147,6 +147,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                     help="least start-goal distance (metres)")
     fa.add_argument("--attempts", default="1,8", metavar="K[,K]",
                     help="recall attempt counts evaluated (each 1..8)")
+    from lstm_planner_core.cli_plan import add_route_argument
+    add_route_argument(fa)
     fa.set_defaults(func=run_families)
 
 
@@ -343,7 +345,7 @@ def run_families(args: argparse.Namespace) -> int:
             map_seed=ef.EVAL_MAP_SEED if args.map_seed is None else args.map_seed,
             query_seed=args.seed, min_distance_m=args.min_distance, attempts=attempts)
         planner = LearnedPlanner.from_model_dir(args.model, PlannerConfig(
-            network_attempts=max(attempts)))
+            network_attempts=max(attempts), coarse_route=args.coarse_route))
     except (ef.FamilyEvaluationError, ModelLoadError, PlannerConfigError) as exc:
         raise UserError(str(exc)) from exc
     rows = ef.evaluate_families(planner, config,

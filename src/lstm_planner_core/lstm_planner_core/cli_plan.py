@@ -69,6 +69,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--threads", type=int, default=1,
                         help="CPU threads for the recall of a --queries batch (same paths)")
     add_attempts_argument(parser)
+    add_route_argument(parser)
     parser.add_argument("--out", type=Path, metavar="FILE.jsonl",
                         help="write the JSON Lines here (default: stdout)")
     parser.add_argument("--png", type=Path, metavar="FILE.png",
@@ -102,6 +103,14 @@ def add_attempts_argument(parser: argparse.ArgumentParser) -> None:
                              f"(1..{MAX_ATTEMPTS}; 1 = one recall)")
 
 
+def add_route_argument(parser: argparse.ArgumentParser) -> None:
+    """``--no-coarse-route``: the planner's ``coarse_route`` off (``plan``, ``benchmark``,
+    ``evaluate families``)."""
+    parser.add_argument("--no-coarse-route", dest="coarse_route", action="store_false",
+                        help="the scale-free network steers for the goal alone instead of "
+                             "following the map's coarse route (block graph)")
+
+
 def run(args: argparse.Namespace) -> int:
     """Run ``plan`` with parsed arguments; returns the exit code."""
     from lstm_planner_core.map_io import load_map
@@ -118,7 +127,8 @@ def run(args: argparse.Namespace) -> int:
         config = PlannerConfig(blocking=BlockingConfig(robot_radius_m=args.robot_radius),
                                repair=not args.no_repair, device=args.device,
                                recall_threads=args.threads, network_attempts=args.attempts,
-                               network_mode=args.network_mode)
+                               network_mode=args.network_mode,
+                               coarse_route=args.coarse_route)
     except ValueError as exc:
         raise UserError(str(exc)) from exc
     model_dir = args.model if args.model is not None else default_model_dir()

@@ -63,6 +63,9 @@ class PlannerConfig:
             query is recalled again on the map mirrored or rotated (start and goal alike, the
             path transformed back; :mod:`lstm_planner_core.symmetric_recall`), up to 8 in
             all, and the first free path is taken. 1 = one recall.
+        coarse_route: the scale-free network follows the map's coarse route (its block graph's
+            cost-to-go, :mod:`lstm_planner_core.scale_free.coarse_route`) instead of steering
+            for the goal alone; the paper's network has no use for it.
     """
 
     goal_tolerance_m: float = 0.05
@@ -79,6 +82,7 @@ class PlannerConfig:
     recall_threads: int = 1
     network_attempts: int = MAX_ATTEMPTS
     map_limits: MapLimits = field(default_factory=MapLimits)
+    coarse_route: bool = True
 
     def __post_init__(self) -> None:
         require_finite(self.goal_tolerance_m, "goal_tolerance_m", PlannerConfigError, above=0.0)
@@ -104,6 +108,8 @@ class PlannerConfig:
         require_int(self.recall_threads, "recall_threads", PlannerConfigError)
         if not isinstance(self.map_limits, MapLimits):
             raise PlannerConfigError(f"map_limits must be a MapLimits, got {self.map_limits!r}")
+        if not isinstance(self.coarse_route, bool):
+            raise PlannerConfigError(f"coarse_route must be a bool, got {self.coarse_route!r}")
         try:
             check_attempts(self.network_attempts)
         except ValueError as exc:

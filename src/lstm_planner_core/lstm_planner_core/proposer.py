@@ -152,8 +152,9 @@ def load_proposer(path: str | Path, config: PlannerConfig = PlannerConfig()) -> 
     """The network stage of the model in directory (or checkpoint file) ``path``: the CAE +
     LSTM of the paper's design (:class:`NetworkProposer`), or the scale-free recall network
     with its eight attempts, from either end of the query on four grid symmetries
-    (:class:`lstm_planner_core.scale_free.attempts.SymmetricScaleFree`), told apart by the
-    checkpoint's own ``format``.
+    (:class:`lstm_planner_core.scale_free.attempts.SymmetricScaleFree`) and following the
+    map's coarse route when ``config.coarse_route`` is on, told apart by the checkpoint's own
+    ``format``.
 
     Raises:
         ModelLoadError: missing, incomplete or corrupt model, or an unusable device.
@@ -163,11 +164,13 @@ def load_proposer(path: str | Path, config: PlannerConfig = PlannerConfig()) -> 
     from lstm_planner_core.scale_free.train import CHECKPOINT_FORMAT
     if file.is_file() and checkpoint_format(file) == CHECKPOINT_FORMAT:
         from lstm_planner_core.scale_free.attempts import SymmetricScaleFree
+        from lstm_planner_core.scale_free.coarse_route import RouteConfig
         from lstm_planner_core.scale_free.config import ScaleFreeError
         from lstm_planner_core.scale_free.recall import ScaleFreeRecaller
         from lstm_planner_core.scale_free.train import load_network
         try:
-            return SymmetricScaleFree(ScaleFreeRecaller(load_network(file)))
+            route = RouteConfig() if config.coarse_route else None
+            return SymmetricScaleFree(ScaleFreeRecaller(load_network(file), route=route))
         except (ScaleFreeError, OSError, RuntimeError) as exc:
             reason = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
             raise ModelLoadError(f"cannot load the model in {model_path}: {reason}") from exc

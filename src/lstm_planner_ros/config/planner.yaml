@@ -23,6 +23,9 @@ planner_node:
     # Recalls per query at most before the search (1..8): while the network's path collides, the
     # query is recalled again on the mirrored / rotated map and the first free path is taken.
     network_attempts: 8
+    # The scale-free network follows the map's coarse route (block graph) instead of steering
+    # for the goal alone (the paper's network ignores it).
+    coarse_route: true
     # Obstacles are inflated by this radius (m, >= 0).
     robot_radius: 0.0
     # A cell with occupancy >= this (0..100) is an obstacle.

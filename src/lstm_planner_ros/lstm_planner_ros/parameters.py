@@ -92,6 +92,10 @@ PLANNER_PARAMETERS: tuple[ParameterSpec, ...] = (
                   "collides, "
                   "the query is recalled again on the mirrored or rotated map (1..8; 1 = one "
                   "recall).", int_range=(1, MAX_ATTEMPTS)),
+    ParameterSpec("coarse_route", ParameterType.PARAMETER_BOOL,
+                  "The scale-free network follows the map's coarse route (its block graph's "
+                  "cost-to-go) instead of steering for the goal alone; the paper's network "
+                  "ignores it."),
     ParameterSpec("robot_radius", ParameterType.PARAMETER_DOUBLE,
                   "Obstacles are inflated by this radius before checking paths (metres).",
                   float_range=(0.0, 100.0)),
@@ -211,6 +215,7 @@ def default_values() -> dict[str, Any]:
         "goal_tolerance": float(core.goal_tolerance_m),
         "max_recall_steps": int(core.max_recall_steps or 0),
         "network_attempts": int(core.network_attempts),
+        "coarse_route": bool(core.coarse_route),
         "robot_radius": float(core.blocking.robot_radius_m),
         "occupied_threshold": int(core.blocking.occupied_threshold),
         "unknown_is_obstacle": bool(core.blocking.unknown_is_obstacle),
@@ -275,6 +280,7 @@ def planner_settings_from_values(values: Mapping[str, Any],
         planner = replace(base if base is not None else PlannerConfig(),
                           goal_tolerance_m=goal_tolerance, max_recall_steps=steps or None,
                           network_attempts=int(values["network_attempts"]),
+                          coarse_route=bool(values["coarse_route"]),
                           blocking=blocking, repair=bool(values["repair_enabled"]),
                           repair_time_budget_s=budget, device=device,
                           shortcut_network=bool(values["shortcut_network_paths"]),

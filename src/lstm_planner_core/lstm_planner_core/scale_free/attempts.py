@@ -25,6 +25,7 @@ from typing import Any, Iterator, Sequence
 import numpy as np
 import torch
 
+from lstm_planner_core.scale_free.coarse_route import BlockGraph
 from lstm_planner_core.scale_free.recall import ScaleFreeRecaller
 from lstm_planner_core.scale_free.views import PyramidBank
 
@@ -128,12 +129,12 @@ class SymmetricScaleFree:
         return self.recaller.net
 
     def _transformed(self, context: Any, symmetry: GridSymmetry
-                     ) -> tuple[np.ndarray, PyramidBank]:
+                     ) -> tuple[np.ndarray, PyramidBank, BlockGraph | None]:
         cache = context.extras.setdefault(self._EXTRAS_KEY, {})
         entry = cache.get(symmetry)
         if entry is None:
             blocked = symmetry.grid(np.asarray(context.blocked))
-            entry = (blocked, self.recaller.bank(blocked))
+            entry = (blocked, self.recaller.bank(blocked), self.recaller.graph(blocked))
             cache[symmetry] = entry
         return entry
 
@@ -148,13 +149,13 @@ class SymmetricScaleFree:
         shape = (occupancy.height_cells, occupancy.width_cells)
         starts_m = np.asarray(starts_m, dtype=np.float64).reshape(-1, 2)
         goals_m = np.asarray(goals_m, dtype=np.float64).reshape(-1, 2)
-        blocked, bank = self._transformed(context, symmetry)
+        blocked, bank, graph = self._transformed(context, symmetry)
         starts = symmetry.points(occupancy.world_to_cell(starts_m), shape)
         goals = symmetry.points(occupancy.world_to_cell(goals_m), shape)
         if reverse:
             starts, goals = goals, starts
         with _torch_threads(1):
-            batch = self.recaller.recall(blocked, bank, starts, goals)
+            batch = self.recaller.recall(blocked, bank, starts, goals, graph)
         paths = []
         for i, cells in enumerate(batch.paths_cell):
             if not batch.reached[i]:

@@ -22,6 +22,7 @@ import torch
 
 from lstm_planner_core.collision import segments_blocked
 from lstm_planner_core.occupancy_map import BlockingConfig, OccupancyMap
+from lstm_planner_core.scale_free.coarse_route import BlockGraph, CoarseRoutes, RouteConfig
 from lstm_planner_core.scale_free.data import step_limit
 from lstm_planner_core.scale_free.network import ScaleFreeRecallNet
 from lstm_planner_core.scale_free.views import PyramidBank, scalar_features
@@ -78,6 +79,9 @@ def free_moves(blocked: np.ndarray, nodes_cell: np.ndarray,
     return moves, ok
 
 
+Guide = Callable[[np.ndarray, np.ndarray], np.ndarray]
+"""(rows ``[K]``, nodes ``[K, 2]``) -> the point ``[K, 2]`` (cells) each query steers for."""
+
 Teacher = Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]
 """(rows ``[K]``, nodes ``[K, 2]``) -> (teacher steps ``[K, 2]`` cells, valid ``[K]``)."""
 
@@ -106,13 +110,15 @@ def recall_cells(net: ScaleFreeRecallNet, bank: PyramidBank, map_index: int,
                  max_steps: np.ndarray, stop_on_collision: bool = True,
                  teacher: Teacher | None = None, teacher_share: float = 0.0,
                  rng: np.random.Generator | None = None,
-                 free_steps: bool = False) -> RecallBatch:
+                 free_steps: bool = False, guide: Guide | None = None) -> RecallBatch:
     """Recall from every start ``[N, 2]`` to its goal ``[N, 2]`` (cells of map ``map_index``
     of ``bank``, whose blocked mask is ``blocked``), at most ``max_steps[i]`` steps each.
 
     With ``free_steps`` every move passes :func:`free_moves` (a colliding move is turned or
     shortened to the nearest free one; none free ends the query) and the goal is joined only
-    when the joining segment is free."""
+    when the joining segment is free. With a ``guide`` the network sees, instead of the goal,
+    the point the guide names for each node (:meth:`.coarse_route.CoarseRoutes.aims`); the
+    goal is still the one joined."""
     starts = np.asarray(starts_cell, dtype=np.float64).reshape(-1, 2)
     goals = np.asarray(goals_cell, dtype=np.float64).reshape(-1, 2)
     n = starts.shape[0]
@@ -141,8 +147,9 @@ def recall_cells(net: ScaleFreeRecallNet, bank: PyramidBank, map_index: int,
         rows = np.flatnonzero(active)
         if rows.size == 0:
             break
-        views = bank.views(np.full(rows.size, map_index), nodes[rows], goals[rows])
-        scalars = scalar_features(nodes[rows], goals[rows])
+        aims = goals[rows] if guide is None else guide(rows, nodes[rows])
+        views = bank.views(np.full(rows.size, map_index), nodes[rows], aims)
+        scalars = scalar_features(nodes[rows], aims)
         out, (h_new, c_new) = net.step(torch.from_numpy(views), torch.from_numpy(scalars),
                                        torch.from_numpy((previous[rows] / step)
                                                         .astype(np.float32)),
@@ -181,36 +188,71 @@ def recall_cells(net: ScaleFreeRecallNet, bank: PyramidBank, map_index: int,
 
 class ScaleFreeRecaller:
     """Recall in world metres with a trained :class:`ScaleFreeRecallNet` (``free_steps``:
-    the network's own :attr:`NetworkConfig.free_steps` unless given)."""
+    the network's own :attr:`NetworkConfig.free_steps` unless given; ``route``: follow the
+    map's coarse route, :mod:`.coarse_route`, or steer for the goal alone when None)."""
 
     attempts = 1
     _EXTRAS_KEY = "scale_free_bank"
+    _ROUTE_ENTRIES = 1 << 25
+    """Routes held at once, in (query, graph node) entries: queries are recalled in chunks of
+    at most this many entries (a 1 M-node graph: 32 queries, ~160 MB)."""
 
     def __init__(self, net: ScaleFreeRecallNet, max_steps_factor: float = 3.0,
-                 stop_on_collision: bool = False, free_steps: bool | None = None) -> None:
+                 stop_on_collision: bool = False, free_steps: bool | None = None,
+                 route: RouteConfig | None = None) -> None:
         self.net = net.eval()
         self.free_steps = net.config.free_steps if free_steps is None else bool(free_steps)
         self.max_steps_factor = float(max_steps_factor)
         self.stop_on_collision = stop_on_collision
+        self.route = route
 
     def bank(self, blocked: np.ndarray) -> PyramidBank:
         """The pyramid of one map's blocked mask ``[rows, cols]``."""
         return PyramidBank([blocked], self.net.config.pool_factors, self.net.config.view_cells)
 
+    def graph(self, blocked: np.ndarray) -> BlockGraph | None:
+        """The block graph of one map's blocked mask ``[rows, cols]`` (None without a
+        route)."""
+        if self.route is None:
+            return None
+        return BlockGraph(blocked, self.route.block_for(np.shape(blocked)))
+
     def recall(self, blocked: np.ndarray, bank: PyramidBank, starts_cell: np.ndarray,
-               goals_cell: np.ndarray) -> RecallBatch:
+               goals_cell: np.ndarray, graph: BlockGraph | None = None) -> RecallBatch:
         """:func:`recall_cells` of starts ``[N, 2]`` to goals ``[N, 2]`` (cells of the map
-        ``blocked`` whose pyramid is ``bank``) with this recaller's step limit and collision
-        rule."""
-        limits = step_limit(starts_cell, goals_cell, self.net.config.step_cells,
-                            self.max_steps_factor)
-        return recall_cells(self.net, bank, 0, blocked, starts_cell, goals_cell, limits,
-                            stop_on_collision=self.stop_on_collision,
-                            free_steps=self.free_steps)
+        ``blocked`` whose pyramid is ``bank`` and, with a route, whose block graph is
+        ``graph``: built here when not given) with this recaller's step limit, collision rule
+        and route. With a route the step limit is the larger of the octile one and
+        :attr:`RouteConfig.limit_factor` times the route's length."""
+        starts = np.asarray(starts_cell, dtype=np.float64).reshape(-1, 2)
+        goals = np.asarray(goals_cell, dtype=np.float64).reshape(-1, 2)
+        step = self.net.config.step_cells
+        limits = step_limit(starts, goals, step, self.max_steps_factor)
+        if self.route is None:
+            return recall_cells(self.net, bank, 0, blocked, starts, goals, limits,
+                                stop_on_collision=self.stop_on_collision,
+                                free_steps=self.free_steps)
+        if graph is None:
+            graph = BlockGraph(blocked, self.route.block_for(np.shape(blocked)))
+        chunk = max(1, self._ROUTE_ENTRIES // max(graph.nodes, 1))
+        parts = []
+        for lo in range(0, starts.shape[0], chunk):
+            part = slice(lo, lo + chunk)
+            routes = CoarseRoutes(graph, starts[part], goals[part], self.route)
+            parts.append(recall_cells(self.net, bank, 0, blocked, starts[part], goals[part],
+                                      routes.step_limits(limits[part], step),
+                                      stop_on_collision=self.stop_on_collision,
+                                      free_steps=self.free_steps, guide=routes.aims))
+        return RecallBatch([p for b in parts for p in b.paths_cell],
+                           np.concatenate([b.reached for b in parts]) if parts
+                           else np.zeros(0, dtype=bool),
+                           [x for b in parts for x in b.labels_cell],
+                           [x for b in parts for x in b.executed_cell])
 
     def recall_m(self, occupancy: OccupancyMap, starts_m: np.ndarray, goals_m: np.ndarray,
                  blocking: BlockingConfig = BlockingConfig(),
-                 bank: PyramidBank | None = None) -> tuple[list[np.ndarray], np.ndarray]:
+                 bank: PyramidBank | None = None, graph: BlockGraph | None = None
+                 ) -> tuple[list[np.ndarray], np.ndarray]:
         """Paths float64 ``[T_i, 2]`` (world metres, start first, the goal last when
         reached) from starts ``[N, 2]`` to goals ``[N, 2]`` (metres), and bool ``[N]``
         reached."""
@@ -218,7 +260,7 @@ class ScaleFreeRecaller:
         bank = self.bank(blocked) if bank is None else bank
         starts = occupancy.world_to_cell(np.asarray(starts_m, np.float64).reshape(-1, 2))
         goals = occupancy.world_to_cell(np.asarray(goals_m, np.float64).reshape(-1, 2))
-        batch = self.recall(blocked, bank, starts, goals)
+        batch = self.recall(blocked, bank, starts, goals, graph)
         paths = []
         for i, p in enumerate(batch.paths_cell):
             world = occupancy.cell_to_world(p)
@@ -231,11 +273,11 @@ class ScaleFreeRecaller:
     def propose(self, context, starts_m: np.ndarray, goals_m: np.ndarray,
                 attempt: int = 0) -> Sequence[np.ndarray]:
         """:class:`PathProposer`'s call on a planner's ``MapContext``: one path per query
-        (world metres; the pyramid is kept in ``context.extras``)."""
-        bank = context.extras.get(self._EXTRAS_KEY)
-        if bank is None:
-            bank = self.bank(context.blocked)
-            context.extras[self._EXTRAS_KEY] = bank
+        (world metres; the pyramid and block graph are kept in ``context.extras``)."""
+        entry = context.extras.get(self._EXTRAS_KEY)
+        if entry is None:
+            entry = (self.bank(context.blocked), self.graph(context.blocked))
+            context.extras[self._EXTRAS_KEY] = entry
         paths, _ = self.recall_m(context.occupancy, np.asarray(starts_m), np.asarray(goals_m),
-                                 context.blocking, bank)
+                                 context.blocking, *entry)
         return paths

@@ -1,0 +1,225 @@
+"""A coarse route for the recall to follow: the map's block graph and its cost-to-go per goal.
+
+The map is cut into ``block_cells x block_cells`` blocks, and each block's free cells into
+their 4-connected components (a block split by a wall holds two components). Those components
+are the graph's nodes; two components in side-by-side blocks are joined when free cells of
+each touch across the blocks' shared side. The edge's *portal* is the mean of the touching
+pairs' midpoints, its cost the distance from one component's centre through the portal to the
+other's. The graph is exact about connectivity (a 4-connected free path exists between two
+cells iff their components are joined), so a query whose goal is reachable always has a route;
+it is coarse about length (about one node per block, so ``block_cells ** 2`` times fewer nodes
+than the map has cells).
+
+One Dijkstra from the goal's component gives every component's cost-to-go and its next
+component; :meth:`CoarseRoutes.aims` turns that into the point each query's recall steers for:
+the farthest of the next ``horizon`` portals (the goal last) that the node sees over a free
+straight segment, else the first. The recall network does the rest: it steps in the map's
+own cells towards that point, so the route only has to say which door, not how to pass it.
+All coordinates are continuous cell coordinates ``(col, row)``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import ndimage, sparse
+from scipy.sparse import csgraph
+
+from lstm_planner_core.collision import segments_blocked
+from lstm_planner_core.scale_free.config import ScaleFreeError
+from lstm_planner_core.validate import require_finite, require_int
+
+
+@dataclass(frozen=True)
+class RouteConfig:
+    """How the coarse route is built and followed.
+
+    Attributes:
+        block_cells: side of a block (map cells); doubled while the map would hold more than
+            ``max_blocks`` blocks (:meth:`block_for`).
+        horizon: portals ahead of the node that may be its aim (the goal is always one).
+        limit_factor: the recall's step limit is this times the route's length from the start
+            (in steps), and never below the octile-distance limit.
+        max_blocks: the most blocks of one map's graph.
+    """
+
+    block_cells: int = 2
+    horizon: int = 8
+    limit_factor: float = 2.0
+    max_blocks: int = 1 << 20
+
+    def __post_init__(self) -> None:
+        require_int(self.block_cells, "block_cells", ScaleFreeError)
+        require_int(self.horizon, "horizon", ScaleFreeError)
+        require_finite(self.limit_factor, "limit_factor", ScaleFreeError, above=0.0)
+        object.__setattr__(self, "limit_factor", float(self.limit_factor))
+        require_int(self.max_blocks, "max_blocks", ScaleFreeError)
+
+    def block_for(self, shape: tuple[int, int]) -> int:
+        """The block side for a map of ``shape = (rows, cols)`` cells."""
+        rows, cols = shape
+        f = self.block_cells
+        while math.ceil(rows / f) * math.ceil(cols / f) > self.max_blocks:
+            f *= 2
+        return f
+
+
+class BlockGraph:
+    """The block-component graph of one blocked mask bool ``[rows, cols]``."""
+
+    def __init__(self, blocked: np.ndarray, block_cells: int) -> None:
+        mask = np.asarray(blocked, dtype=bool)
+        if mask.ndim != 2 or mask.size == 0:
+            raise ScaleFreeError(f"a block graph needs a 2-D mask, got shape {mask.shape}")
+        self.blocked = mask
+        self.block_cells = f = int(block_cells)
+        rows, cols = mask.shape
+        hr, wc = -(-rows // f), -(-cols // f)
+        free = np.zeros((hr * f, wc * f), dtype=bool)
+        free[:rows, :cols] = ~mask
+        # [blocks, f, f]: label each block on its own (the structure joins no two blocks)
+        cubes = free.reshape(hr, f, wc, f).transpose(0, 2, 1, 3).reshape(hr * wc, f, f)
+        cross = np.zeros((3, 3, 3), dtype=bool)
+        cross[1] = ndimage.generate_binary_structure(2, 1)
+        cube_labels, n = ndimage.label(cubes, structure=cross)
+        labels = (cube_labels.reshape(hr, wc, f, f).transpose(0, 2, 1, 3)
+                  .reshape(hr * f, wc * f)[:rows, :cols].astype(np.int64) - 1)
+        self.labels = labels                       # int64 [rows, cols], -1 blocked
+        self.nodes = int(n)
+        r_idx, c_idx = np.nonzero(labels >= 0)
+        lab = labels[r_idx, c_idx]
+        count = np.bincount(lab, minlength=n).astype(np.float64)
+        self.centres = np.stack([np.bincount(lab, c_idx + 0.5, n) / np.maximum(count, 1),
+                                 np.bincount(lab, r_idx + 0.5, n) / np.maximum(count, 1)], 1)
+        pairs, mids = [], []
+        # side-by-side free cells in different blocks, along columns then along rows
+        for axis in (1, 0):
+            a = labels[:, :-1] if axis == 1 else labels[:-1, :]
+            b = labels[:, 1:] if axis == 1 else labels[1:, :]
+            rr, cc = np.nonzero((a >= 0) & (b >= 0) & (a != b))
+            pairs.append(np.stack([a[rr, cc], b[rr, cc]], 1))
+            mid_c = cc + (1.0 if axis == 1 else 0.5)
+            mid_r = rr + (0.5 if axis == 1 else 1.0)
+            mids.append(np.stack([mid_c, mid_r], 1))
+        # diagonal neighbours across a block corner whose four cells are all free
+        corner_r = np.arange(f - 1, rows - 1, f)
+        corner_c = np.arange(f - 1, cols - 1, f)
+        if corner_r.size and corner_c.size:
+            grid_r, grid_c = np.meshgrid(corner_r, corner_c, indexing="ij")
+            rr, cc = grid_r.ravel(), grid_c.ravel()
+            quad = (labels[rr, cc] >= 0) & (labels[rr + 1, cc] >= 0) \
+                & (labels[rr, cc + 1] >= 0) & (labels[rr + 1, cc + 1] >= 0)
+            rr, cc = rr[quad], cc[quad]
+            corner = np.stack([cc + 1.0, rr + 1.0], 1)
+            pairs += [np.stack([labels[rr, cc], labels[rr + 1, cc + 1]], 1),
+                      np.stack([labels[rr, cc + 1], labels[rr + 1, cc]], 1)]
+            mids += [corner, corner]
+        pair = np.concatenate(pairs).reshape(-1, 2)
+        mid = np.concatenate(mids).reshape(-1, 2)
+        pair = np.sort(pair, axis=1)
+        keys, inverse = np.unique(pair[:, 0] * n + pair[:, 1], return_inverse=True)
+        inverse = inverse.reshape(-1)
+        e = keys.size
+        hits = np.bincount(inverse, minlength=e).astype(np.float64)
+        portal = np.stack([np.bincount(inverse, mid[:, 0], e), np.bincount(inverse, mid[:, 1], e)],
+                          1) / np.maximum(hits, 1)[:, None]
+        ea, eb = keys // n, keys % n
+        cost = (np.linalg.norm(self.centres[ea] - portal, axis=1)
+                + np.linalg.norm(portal - self.centres[eb], axis=1))
+        self.edges = np.stack([ea, eb], 1)          # int64 [E, 2]
+        self.portals = portal                       # float64 [E, 2]
+        self.matrix = sparse.coo_matrix((np.maximum(cost, 1e-6), (ea, eb)),
+                                        shape=(n, n)).tocsr()
+        # the portal of edge (a, b) either way, for the route's lookups
+        self._edge_keys = np.concatenate([ea * n + eb, eb * n + ea])
+        self._edge_rows = np.concatenate([np.arange(e), np.arange(e)])
+        order = np.argsort(self._edge_keys)
+        self._edge_keys, self._edge_rows = self._edge_keys[order], self._edge_rows[order]
+
+    def node_of(self, points_cell: np.ndarray) -> np.ndarray:
+        """int64 ``[N]``: the component of each point's cell ``[N, 2]`` (-1: blocked or off the
+        map)."""
+        pts = np.asarray(points_cell, dtype=np.float64).reshape(-1, 2)
+        safe = np.where(np.isfinite(pts), pts, -1.0)
+        col = np.floor(safe[:, 0]).astype(np.int64)
+        row = np.floor(safe[:, 1]).astype(np.int64)
+        rows, cols = self.labels.shape
+        inside = (col >= 0) & (row >= 0) & (col < cols) & (row < rows)
+        out = self.labels[np.clip(row, 0, rows - 1), np.clip(col, 0, cols - 1)]
+        return np.where(inside, out, -1)
+
+    def portal(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """float64 ``[N, 2]``: the portal between joined components ``a[i]`` and ``b[i]``."""
+        keys = np.asarray(a, np.int64) * self.nodes + np.asarray(b, np.int64)
+        at = np.clip(np.searchsorted(self._edge_keys, keys), 0, self._edge_keys.size - 1)
+        return self.portals[self._edge_rows[at]]
+
+
+class CoarseRoutes:
+    """The routes of N queries on one :class:`BlockGraph`: one Dijkstra per distinct goal."""
+
+    def __init__(self, graph: BlockGraph, starts_cell: np.ndarray, goals_cell: np.ndarray,
+                 config: RouteConfig) -> None:
+        """Routes from starts ``[N, 2]`` to goals ``[N, 2]`` (cells)."""
+        self.graph = graph
+        self.config = config
+        self.goals = np.asarray(goals_cell, dtype=np.float64).reshape(-1, 2)
+        starts = np.asarray(starts_cell, dtype=np.float64).reshape(-1, 2)
+        q, n = self.goals.shape[0], graph.nodes
+        self.goal_nodes = graph.node_of(self.goals)
+        start_nodes = graph.node_of(starts)
+        self.next_node = np.tile(np.arange(n, dtype=np.int32), (q, 1))   # int32 [N, nodes]
+        self.routed = np.zeros((q, n), dtype=bool)                         # a route exists
+        self.length_cell = np.full(q, np.inf)                              # from each start
+        sources, where = np.unique(self.goal_nodes, return_inverse=True)
+        where = where.reshape(-1)
+        for s, source in enumerate(sources.tolist()):
+            if source < 0:
+                continue
+            dist, pred = csgraph.dijkstra(graph.matrix, directed=False, indices=source,
+                                          return_predecessors=True)
+            mine = np.flatnonzero(where == s)
+            self.next_node[mine] = np.where(pred >= 0, pred, np.arange(n)).astype(np.int32)
+            self.routed[mine] = np.isfinite(dist)
+            ok = start_nodes[mine] >= 0
+            near = np.linalg.norm(starts[mine] - graph.centres[np.maximum(start_nodes[mine], 0)],
+                                  axis=1)
+            self.length_cell[mine] = np.where(ok, dist[np.maximum(start_nodes[mine], 0)] + near,
+                                              np.inf)
+
+    def step_limits(self, octile_limits: np.ndarray, step_cells: float) -> np.ndarray:
+        """int64 ``[N]``: per query the larger of ``octile_limits`` and ``limit_factor`` times
+        the route's length from the start, in steps."""
+        by_route = np.where(np.isfinite(self.length_cell),
+                            np.ceil(self.config.limit_factor * self.length_cell / step_cells)
+                            + 2, 0)
+        return np.maximum(np.asarray(octile_limits, np.int64), by_route.astype(np.int64))
+
+    def aims(self, queries: np.ndarray, nodes_cell: np.ndarray) -> np.ndarray:
+        """float64 ``[K, 2]``: the point each node of query ``queries[k]`` steers for (the
+        goal itself when the node's component is the goal's, has no route, or is not free)."""
+        q = np.asarray(queries, dtype=np.int64).reshape(-1)
+        nodes = np.asarray(nodes_cell, dtype=np.float64).reshape(-1, 2)
+        k = q.size
+        goals = self.goals[q]
+        current = self.graph.node_of(nodes)
+        routed = (current >= 0) & self.routed[q, np.maximum(current, 0)]
+        h = self.config.horizon
+        cands = np.repeat(goals[:, None, :], h + 1, axis=1)       # [K, h + 1, 2], goal last
+        live = routed & (current != self.goal_nodes[q])
+        here = np.maximum(current, 0)
+        for j in range(h):
+            there = self.next_node[q, here].astype(np.int64)
+            step = live & (there != here)
+            cands[step, j] = self.graph.portal(here[step], there[step])
+            live = step & (there != self.goal_nodes[q])
+            here = np.where(step, there, here)
+        starts = np.repeat(nodes, h + 1, axis=0)
+        seen = ~segments_blocked(self.graph.blocked, starts,
+                                 cands.reshape(-1, 2)).reshape(k, h + 1)
+        last = h - np.argmax(seen[:, ::-1], axis=1)
+        pick = np.where(seen.any(axis=1), last, 0)
+        aim = cands[np.arange(k), pick]
+        return np.where(routed[:, None], aim, goals)
