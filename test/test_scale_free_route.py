@@ -1,15 +1,22 @@
 """The coarse route: the block graph on hand-made grids, the routes' aims and step limits, and a
 recall that follows the route through a door the goal's straight line misses."""
 
+import dataclasses
+
 import numpy as np
 import pytest
-from test_scale_free_recall import SMALL, straight_to_goal_net
+from test_scale_free_recall import SMALL, straight_to_goal_net, tiny_data  # noqa: F401
 
 from lstm_planner_core.collision import polyline_blocked
 from lstm_planner_core.occupancy_map import OccupancyMap
+from lstm_planner_core.scale_free.augment import transformed_episodes
 from lstm_planner_core.scale_free.coarse_route import BlockGraph, CoarseRoutes, RouteConfig
-from lstm_planner_core.scale_free.config import ScaleFreeError
+from lstm_planner_core.scale_free.config import ScaleFreeError, TrainConfig
+from lstm_planner_core.scale_free.data import EpisodeSet
+from lstm_planner_core.scale_free.oracle import TeacherOracle, teacher_episodes
 from lstm_planner_core.scale_free.recall import ScaleFreeRecaller
+from lstm_planner_core.scale_free.train import batch_tensors, load_checkpoint, route_aims, train
+from lstm_planner_core.scale_free.views import PyramidBank
 
 
 def two_rooms() -> np.ndarray:
@@ -93,3 +100,55 @@ def test_a_recall_that_follows_the_route_reaches_a_goal_behind_a_wall():
     # the same recall again is the same path
     again, _ = routed.recall_m(occupancy, starts_m, goals_m)
     np.testing.assert_array_equal(again[0], paths[0])
+
+
+def wall_episodes() -> tuple[np.ndarray, EpisodeSet]:
+    """The blocked mask of a 30 x 30 map walled along column 15 (open below row 24) and the
+    teacher's episodes from the left to the right of the wall."""
+    grid = np.zeros((30, 30), dtype=np.int8)
+    grid[0:24, 15] = 100
+    occupancy = OccupancyMap(grid, 0.05)
+    goal = np.array([25.5, 5.5])
+    field = TeacherOracle(occupancy).field(goal)
+    starts = np.array([[5.5, 5.5], [8.5, 2.5]])
+    runs = teacher_episodes(field, starts, 3.0, 12, np.array([80, 80]))
+    return occupancy.blocked(), EpisodeSet.of([(0, goal, e) for e in runs if e is not None])
+
+
+def test_route_aims_replace_the_goal_behind_the_wall_and_move_with_the_symmetries():
+    blocked, episodes = wall_episodes()
+    np.testing.assert_array_equal(episodes.aims, np.repeat(episodes.goals_cell,
+                                                           episodes.lengths, axis=0))
+    routed = route_aims(episodes, [blocked])
+    first = routed.offsets[:-1]
+    # at the start the goal is behind the wall: the aim is a portal on the way round it
+    assert not np.allclose(routed.aims[first], episodes.goals_cell)
+    assert (routed.aims[first][:, 1] > 5.5).all()
+    # the aims survive a round trip through arrays (checkpoints, .npz files)
+    again = EpisodeSet.from_arrays(routed.arrays())
+    np.testing.assert_array_equal(again.aims, routed.aims)
+    # under a symmetry the aims move with the map, as the nodes do
+    mirror = 1                                   # SYMMETRIES[1]: mirror in x
+    moved = transformed_episodes(routed, np.arange(len(routed)), np.full(len(routed), mirror),
+                                 [blocked.shape])
+    np.testing.assert_allclose(moved.aims[:, 0], blocked.shape[1] - routed.aims[:, 0])
+    # the network is shown the aim: the first step's goal direction points at it
+    bank = PyramidBank([blocked], SMALL.pool_factors, SMALL.view_cells)
+    batch = batch_tensors(bank, routed, np.array([0]), 3.0)
+    aim = routed.aims[0] - routed.nodes_cell[0]
+    np.testing.assert_allclose(batch["scalars"][0, 0, :2].numpy(),
+                               aim / np.linalg.norm(aim), atol=1e-6)
+
+
+def test_training_along_the_route_is_deterministic_and_differs_from_plain(
+        tiny_data, tmp_path):  # noqa: F811  (the fixture of test_scale_free_recall)
+    config = TrainConfig(epochs=1, dagger_from_epoch=0, dagger_queries_per_map=2,
+                         batch_episodes=4, coarse_route=True)
+    a = train(tiny_data, SMALL, config, tmp_path / "a", progress=False)
+    b = train(tiny_data, SMALL, config, tmp_path / "b", progress=False)
+    plain = train(tiny_data, SMALL, dataclasses.replace(config, coarse_route=False),
+                  tmp_path / "c", progress=False)
+    assert a["loss"] == b["loss"] and a["loss"] != plain["loss"]
+    state = load_checkpoint(tmp_path / "a" / "last.pt")
+    assert state["train_config"]["coarse_route"] is True
+    assert "aims_cell" in state["dagger"]

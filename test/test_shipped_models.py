@@ -115,17 +115,39 @@ def test_the_planner_recalls_with_the_models_own_settings() -> None:
 
 
 def test_the_scale_free_model_keeps_its_floor_on_unseen_family_maps() -> None:
-    """models/scale_free, network only at the planner's 8 attempts, on unseen 200-cell family
-    maps (seeds of the evaluation, above every training seed): its recorded 100%, 100% and 85%
-    with margin (the version before the action mask had 95%, 100% and 30%), and a mean well
-    above models/general's 55% on the same queries."""
+    """models/scale_free, network only at the planner's 8 attempts and steering for the goal
+    alone (no coarse route), on unseen 200-cell family maps (seeds of the evaluation, above
+    every training seed): its recorded 100%, 100% and 85% with margin (the version before the
+    action mask had 95%, 100% and 30%), and a mean well above models/general's 55% on the same
+    queries."""
     from lstm_planner_core.evaluate_families import FamilyEvalConfig, evaluate_families
     from lstm_planner_core.scale_free.attempts import SymmetricScaleFree
 
-    planner = LearnedPlanner.from_model_dir(ROOT / "models" / "scale_free", PlannerConfig())
+    planner = LearnedPlanner.from_model_dir(ROOT / "models" / "scale_free",
+                                            PlannerConfig(coarse_route=False))
     assert isinstance(planner.proposer, SymmetricScaleFree)
     config = FamilyEvalConfig(families=("cave", "warehouse", "clutter"), maps_per_family=1,
                               size_cells=200, pairs=20, attempts=(8,))
     rates = {r.family: r.results[0].solved_rate for r in evaluate_families(planner, config)}
     assert rates["cave"] >= 0.9 and rates["warehouse"] >= 0.9 and rates["clutter"] >= 0.6
     assert np.mean(list(rates.values())) >= 0.85
+
+
+def test_the_scale_free_model_following_the_coarse_route_solves_rooms_and_mazes() -> None:
+    """The same network following the map's coarse route (the planner's default): on unseen
+    rooms and maze maps, where steering for the goal alone gets lost behind doors, at least
+    90% at 8 attempts (recorded: 100% on every family map), and more than without the route
+    on the same queries."""
+    from lstm_planner_core.evaluate_families import FamilyEvalConfig, evaluate_families
+
+    config = FamilyEvalConfig(families=("rooms", "maze"), maps_per_family=1, size_cells=128,
+                              pairs=20, attempts=(8,))
+    rates = {}
+    for route in (True, False):
+        planner = LearnedPlanner.from_model_dir(ROOT / "models" / "scale_free",
+                                                PlannerConfig(coarse_route=route))
+        assert (planner.proposer.coarse_route is not None) == route
+        rates[route] = {r.family: r.results[0].solved_rate
+                        for r in evaluate_families(planner, config)}
+    assert min(rates[True].values()) >= 0.9, rates
+    assert np.mean(list(rates[True].values())) > np.mean(list(rates[False].values())), rates

@@ -216,8 +216,10 @@ def _f(value: float, digits: int = 3) -> str:
     return "-" if not math.isfinite(value) else f"{value:.{digits}f}"
 
 
-def markdown(rows: list[MapRow], model: str, config: MapBenchmarkConfig) -> str:
-    """The per-map table, with the speed ratios the planner is held to."""
+def markdown(rows: list[MapRow], model: str, config: MapBenchmarkConfig,
+             network_note: str = "") -> str:
+    """The per-map table, with the speed ratios the planner is held to (``network_note``: a
+    sentence on what guides the network, for the network-only table)."""
     lines = [
         f"Real-map benchmark, model `{model}`: every scenario query planned with the guarantee "
         f"on; OMPL RRT-Connect + shortcut on the first {config.ompl_queries} queries of each "
@@ -247,7 +249,7 @@ def markdown(rows: list[MapRow], model: str, config: MapBenchmarkConfig) -> str:
               "(decided once, from counted work):", ""]
     lines += [f"- {r.name}: {r.network_policy}" for r in rows]
     if any(r.network_only for r in rows):
-        lines += ["", *network_only_markdown(rows)]
+        lines += ["", *network_only_markdown(rows, network_note)]
     return "\n".join(lines) + "\n"
 
 
@@ -255,13 +257,14 @@ def _is_maze(name: str) -> bool:
     return "maze" in name.lower()
 
 
-def network_only_markdown(rows: list[MapRow]) -> list[str]:
+def network_only_markdown(rows: list[MapRow], note: str = "") -> list[str]:
     """The network-alone table and the learning targets it is held to: solved >= 90% of the
     queries on every non-maze map at the planner's attempts (>= 50% on mazes), >= 75% with one
     recall on the non-maze maps, and the solved paths at most 1.05x the optimum (median) and
-    1.2x (p90) on every map."""
-    lines = ["Network only (guarantee off: no straight line, no search; the network asked on "
-             "every query): solved share, and the solved paths' length over the optimum.", "",
+    1.2x (p90) on every map. ``note``: what guides the network, said under the heading."""
+    lines = ["Network only (guarantee off: no straight line, no search of the map's cells; the "
+             "network asked on every query): solved share, and the solved paths' length over "
+             "the optimum." + (f" {note}" if note else ""), "",
              "| map | recalls | solved | length: median, p90 |", "|---|---|---|---|"]
     for r in rows:
         for n in r.network_only:

@@ -135,7 +135,12 @@ def _run_real_maps(args: argparse.Namespace) -> int:
     model_dir, planner = _planner(args)
     rows, drawn = bm.run(planner, maps, config,
                          progress=lambda msg: print(msg, file=sys.stderr, flush=True))
-    table = bm.markdown(rows, str(model_dir), config)
+    route = getattr(planner.proposer, "coarse_route", None)
+    note = ("" if route is None else
+            f"The network follows the map's coarse route: a Dijkstra from the goal on the "
+            f"block graph ({route.block_cells} x {route.block_cells}-cell blocks' free "
+            f"components; `--no-coarse-route`: the goal alone).")
+    table = bm.markdown(rows, str(model_dir), config, note)
     try:
         args.out_dir.mkdir(parents=True, exist_ok=True)
         (args.out_dir / "benchmark_maps.md").write_text(table, encoding="utf-8")

@@ -62,6 +62,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     train.add_argument("--symmetries", action="store_true",
                        help="draw every training episode under a random grid symmetry "
                             "(mirrors, transpose) of its map")
+    train.add_argument("--coarse-route", action="store_true",
+                       help="train the network to follow the map's coarse route: every episode "
+                            "sees the route's aim as its goal, and DAgger recalls along it")
     train.add_argument("--resume", type=Path, metavar="last.pt")
     train.add_argument("--init", type=Path, metavar="CKPT",
                        help="fine-tune from a checkpoint's weights (and a last.pt's DAgger "
@@ -148,7 +151,7 @@ def run_train(args: argparse.Namespace) -> int:
                              dagger_queries_per_map=args.dagger_queries,
                              dagger_teacher_share=args.dagger_teacher_share,
                              seed=args.seed, threads=args.threads,
-                             symmetries=args.symmetries)
+                             symmetries=args.symmetries, coarse_route=args.coarse_route)
     metrics = train(data, network, config, args.out, resume=args.resume,
                     progress=not args.no_progress, init=args.init)
     print(f"epoch {metrics.get('epoch')}: loss {metrics.get('loss', float('nan')):.5f}; "

@@ -25,7 +25,7 @@ from typing import Any, Iterator, Sequence
 import numpy as np
 import torch
 
-from lstm_planner_core.scale_free.coarse_route import BlockGraph
+from lstm_planner_core.scale_free.coarse_route import BlockGraph, RouteConfig
 from lstm_planner_core.scale_free.recall import ScaleFreeRecaller
 from lstm_planner_core.scale_free.views import PyramidBank
 
@@ -127,6 +127,11 @@ class SymmetricScaleFree:
     @property
     def net(self) -> Any:
         return self.recaller.net
+
+    @property
+    def coarse_route(self) -> RouteConfig | None:
+        """The route the recall follows (None: it steers for the goal alone)."""
+        return self.recaller.route
 
     def _transformed(self, context: Any, symmetry: GridSymmetry
                      ) -> tuple[np.ndarray, PyramidBank, BlockGraph | None]:

@@ -33,12 +33,12 @@ def symmetric_bank(blocked_masks: Sequence[np.ndarray], network: NetworkConfig) 
 def transformed_episodes(episodes: EpisodeSet, chosen: np.ndarray, symmetry: np.ndarray,
                          shapes: Sequence[tuple[int, int]]) -> EpisodeSet:
     """Episodes ``chosen`` ``[B]`` of ``episodes``, episode ``chosen[i]`` under
-    :data:`.attempts.SYMMETRIES` ``[symmetry[i]]``: nodes and goals moved, steps (the
+    :data:`.attempts.SYMMETRIES` ``[symmetry[i]]``: nodes, goals and aims moved, steps (the
     teacher's and the previous) turned with the map, map index ``s * M + m`` of
     :func:`symmetric_bank` (``shapes``: ``(rows, cols)`` of the ``M`` untransformed maps)."""
     n_maps = len(shapes)
     map_index, goals, offsets = [], [], [0]
-    nodes, targets, previous = [], [], []
+    nodes, targets, previous, aims = [], [], [], []
     for e, s in zip(np.asarray(chosen).tolist(), np.asarray(symmetry).tolist()):
         sym, m = SYMMETRIES[s], int(episodes.map_index[e])
         shape = shapes[m]
@@ -50,11 +50,13 @@ def transformed_episodes(episodes: EpisodeSet, chosen: np.ndarray, symmetry: np.
         nodes.append(moved)
         targets.append(sym.points(p + episodes.targets_cell[rows], shape) - moved)
         previous.append(sym.points(p + episodes.previous_cell[rows], shape) - moved)
+        aims.append(sym.points(episodes.aims[rows], shape))
         offsets.append(offsets[-1] + moved.shape[0])
     return EpisodeSet(np.asarray(map_index, dtype=np.int64),
                       np.asarray(goals, dtype=np.float64).reshape(-1, 2),
                       np.asarray(offsets, dtype=np.int64),
-                      np.concatenate(nodes), np.concatenate(targets), np.concatenate(previous))
+                      np.concatenate(nodes), np.concatenate(targets), np.concatenate(previous),
+                      np.concatenate(aims))
 
 
 __all__ = ["symmetric_bank", "transformed_episodes"]

@@ -144,6 +144,9 @@ class TrainConfig:
         threads: torch threads.
         symmetries: draw every training episode under a random one of the grid's eight
             symmetries (:mod:`.augment`; DAgger recalls on the maps themselves).
+        coarse_route: train the network to follow the map's coarse route
+            (:mod:`.coarse_route`): the teacher's episodes see the route's aim in place of the
+            goal, and DAgger recalls along the route, as the planner does.
     """
 
     epochs: int = 12
@@ -158,10 +161,13 @@ class TrainConfig:
     seed: int = 0
     threads: int = 1
     symmetries: bool = False
+    coarse_route: bool = False
 
     def __post_init__(self) -> None:
         if not isinstance(self.symmetries, bool):
             raise ScaleFreeError(f"symmetries must be a bool, got {self.symmetries!r}")
+        if not isinstance(self.coarse_route, bool):
+            raise ScaleFreeError(f"coarse_route must be a bool, got {self.coarse_route!r}")
         require_int(self.epochs, "epochs", ScaleFreeError)
         require_int(self.batch_episodes, "batch_episodes", ScaleFreeError)
         require_finite(self.learning_rate, "learning_rate", ScaleFreeError, above=0.0)

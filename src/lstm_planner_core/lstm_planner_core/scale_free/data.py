@@ -13,10 +13,11 @@ saved beside them (``.npz``) so a saved set loads without regenerating anything.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any, Sequence, cast
 
 import numpy as np
 from tqdm import tqdm
@@ -68,6 +69,9 @@ class EpisodeSet:
         offsets: int64 ``[E + 1]``: episode ``e``'s steps are rows ``offsets[e]:offsets[e+1]``.
         nodes_cell, targets_cell, previous_cell: float64 ``[S, 2]`` per step (see
             :class:`.oracle.Episode`).
+        aims_cell: float64 ``[S, 2]`` the point the network sees as its goal at each step: the
+            episode's goal (None is that), or the coarse route's aim
+            (:meth:`.coarse_route.CoarseRoutes.aims`) for a network that follows the route.
     """
 
     map_index: np.ndarray
@@ -76,6 +80,17 @@ class EpisodeSet:
     nodes_cell: np.ndarray
     targets_cell: np.ndarray
     previous_cell: np.ndarray
+    aims_cell: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        if self.aims_cell is None:
+            self.aims_cell = np.repeat(np.asarray(self.goals_cell, np.float64).reshape(-1, 2),
+                                       np.diff(self.offsets), axis=0)
+
+    @property
+    def aims(self) -> np.ndarray:
+        """:attr:`aims_cell`, float64 ``[S, 2]`` (never None once built)."""
+        return cast(np.ndarray, self.aims_cell)
 
     @classmethod
     def empty(cls) -> "EpisodeSet":
@@ -115,19 +130,32 @@ class EpisodeSet:
                           np.concatenate([self.offsets, other.offsets[1:] + self.offsets[-1]]),
                           np.concatenate([self.nodes_cell, other.nodes_cell]),
                           np.concatenate([self.targets_cell, other.targets_cell]),
-                          np.concatenate([self.previous_cell, other.previous_cell]))
+                          np.concatenate([self.previous_cell, other.previous_cell]),
+                          np.concatenate([self.aims, other.aims]))
 
     def arrays(self, prefix: str = "") -> dict[str, np.ndarray]:
         """The set as named arrays (for ``.npz`` files and checkpoints)."""
         return {prefix + k: getattr(self, k) for k in
                 ("map_index", "goals_cell", "offsets", "nodes_cell", "targets_cell",
-                 "previous_cell")}
+                 "previous_cell", "aims_cell")}
 
     @classmethod
     def from_arrays(cls, arrays: dict, prefix: str = "") -> "EpisodeSet":
-        return cls(*(np.asarray(arrays[prefix + k]) for k in
-                     ("map_index", "goals_cell", "offsets", "nodes_cell", "targets_cell",
-                      "previous_cell")))
+        """The set of :meth:`arrays` (sets written before aims existed aim at their goals)."""
+        aims = arrays.get(prefix + "aims_cell")
+        a = {k: np.asarray(arrays[prefix + k]) for k in
+             ("map_index", "goals_cell", "offsets", "nodes_cell", "targets_cell",
+              "previous_cell")}
+        return cls(a["map_index"], a["goals_cell"], a["offsets"], a["nodes_cell"],
+                   a["targets_cell"], a["previous_cell"],
+                   None if aims is None else np.asarray(aims))
+
+    def with_aims(self, aims_cell: np.ndarray) -> "EpisodeSet":
+        """The same episodes seeing ``aims_cell`` float64 ``[S, 2]`` as their goals."""
+        aims = np.asarray(aims_cell, dtype=np.float64).reshape(-1, 2)
+        if aims.shape[0] != self.steps:
+            raise ScaleFreeError(f"{aims.shape[0]} aims for {self.steps} steps")
+        return dataclasses.replace(self, aims_cell=aims)
 
 
 @dataclass

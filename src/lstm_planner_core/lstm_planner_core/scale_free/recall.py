@@ -96,12 +96,15 @@ class RecallBatch:
         labels_cell: per query float64 ``[T_i - 1, 2]`` the teacher's step at each node
             (only with a teacher; else empty).
         executed_cell: per query float64 ``[T_i - 1, 2]`` the step taken at each node.
+        aims_cell: per query float64 ``[T_i - 1, 2]`` the point the network saw as its goal
+            at each node (the goal itself without a guide).
     """
 
     paths_cell: list[np.ndarray]
     reached: np.ndarray
     labels_cell: list[np.ndarray]
     executed_cell: list[np.ndarray]
+    aims_cell: list[np.ndarray]
 
 
 @torch.no_grad()
@@ -129,6 +132,7 @@ def recall_cells(net: ScaleFreeRecallNet, bank: PyramidBank, map_index: int,
     paths: list[list[np.ndarray]] = [[s.copy()] for s in starts]
     labels: list[list[np.ndarray]] = [[] for _ in range(n)]
     executed: list[list[np.ndarray]] = [[] for _ in range(n)]
+    seen: list[list[np.ndarray]] = [[] for _ in range(n)]
     reached = np.zeros(n, dtype=bool)
     active = np.ones(n, dtype=bool)
     layers, hidden = net.config.lstm_layers, net.config.hidden_size
@@ -164,7 +168,7 @@ def recall_cells(net: ScaleFreeRecallNet, bank: PyramidBank, map_index: int,
             active[rows[~valid]] = False            # no label: the node left the free space
             for j, i in enumerate(rows[valid].tolist()):
                 labels[i].append(label[valid][j])
-            move, rows = move[valid], rows[valid]
+            move, rows, aims = move[valid], rows[valid], aims[valid]
         if free_steps:
             move, free = free_moves(blocked, nodes[rows], move)
             hit = ~free
@@ -175,15 +179,16 @@ def recall_cells(net: ScaleFreeRecallNet, bank: PyramidBank, map_index: int,
         new = nodes[rows] + move
         for j, i in enumerate(rows.tolist()):
             executed[i].append(move[j])
+            seen[i].append(aims[j])
             paths[i].append(new[j])
         nodes[rows] = new
         previous[rows] = move
         active[rows[hit]] = False
         t += 1
-    as_array = [np.array(p, dtype=np.float64).reshape(-1, 2) for p in paths]
-    return RecallBatch(as_array, reached,
-                       [np.array(x, dtype=np.float64).reshape(-1, 2) for x in labels],
-                       [np.array(x, dtype=np.float64).reshape(-1, 2) for x in executed])
+    def arrays(per_query: list[list[np.ndarray]]) -> list[np.ndarray]:
+        return [np.array(x, dtype=np.float64).reshape(-1, 2) for x in per_query]
+
+    return RecallBatch(arrays(paths), reached, arrays(labels), arrays(executed), arrays(seen))
 
 
 class ScaleFreeRecaller:
@@ -247,7 +252,8 @@ class ScaleFreeRecaller:
                            np.concatenate([b.reached for b in parts]) if parts
                            else np.zeros(0, dtype=bool),
                            [x for b in parts for x in b.labels_cell],
-                           [x for b in parts for x in b.executed_cell])
+                           [x for b in parts for x in b.executed_cell],
+                           [x for b in parts for x in b.aims_cell])
 
     def recall_m(self, occupancy: OccupancyMap, starts_m: np.ndarray, goals_m: np.ndarray,
                  blocking: BlockingConfig = BlockingConfig(),

@@ -33,6 +33,7 @@ from tqdm import tqdm
 
 from lstm_planner_core.queries import QueryRegion, QuerySamplingError, sample_queries
 from lstm_planner_core.scale_free.augment import symmetric_bank, transformed_episodes
+from lstm_planner_core.scale_free.coarse_route import BlockGraph, CoarseRoutes, RouteConfig
 from lstm_planner_core.scale_free.config import (
     DataConfig,
     NetworkConfig,
@@ -62,10 +63,10 @@ def batch_tensors(bank: PyramidBank, episodes: EpisodeSet, chosen: np.ndarray,
                                                           lengths[:, None] - 1)
     rows = rows.ravel()
     maps = np.repeat(episodes.map_index[chosen], t)
-    goals = np.repeat(episodes.goals_cell[chosen], t, axis=0)
+    aims = episodes.aims[rows]                      # the goal, or the route's aim
     nodes = episodes.nodes_cell[rows]
-    views = bank.views(maps, nodes, goals)
-    scalars = scalar_features(nodes, goals)
+    views = bank.views(maps, nodes, aims)
+    scalars = scalar_features(nodes, aims)
     mask = (np.arange(t)[None] < lengths[:, None]).astype(np.float32)
     return {
         "views": torch.from_numpy(views.reshape(b, t, *views.shape[1:])),
@@ -103,6 +104,7 @@ def dagger_round(net: ScaleFreeRecallNet, data: TrainingData, bank: PyramidBank,
     horizon = teacher_horizon(step)
     cfg = data.config
     items: list[tuple[int, np.ndarray, Episode]] = []
+    aims: list[np.ndarray] = []
     reached = 0
     total = 0
     for m, occupancy in enumerate(tqdm(data.maps, desc="dagger", disable=not progress,
@@ -129,9 +131,15 @@ def dagger_round(net: ScaleFreeRecallNet, data: TrainingData, bank: PyramidBank,
             return label, valid
 
         limits = step_limit(starts, goals, step, train.max_steps_factor)
+        guide = None
+        if train.coarse_route:
+            route = RouteConfig()
+            routes = CoarseRoutes(BlockGraph(oracle.blocked, route.block_for(
+                oracle.blocked.shape)), starts, goals, route)
+            limits, guide = routes.step_limits(limits, step), routes.aims
         batch = recall_cells(net, bank, m, oracle.blocked, starts, goals, limits,
                              teacher=teacher, teacher_share=train.dagger_teacher_share,
-                             rng=rng, free_steps=net.config.free_steps)
+                             rng=rng, free_steps=net.config.free_steps, guide=guide)
         for i in range(len(starts)):
             labels = batch.labels_cell[i]
             total += 1
@@ -141,7 +149,30 @@ def dagger_round(net: ScaleFreeRecallNet, data: TrainingData, bank: PyramidBank,
             k = len(labels)
             previous = np.concatenate([np.zeros((1, 2)), batch.executed_cell[i][:k - 1]])
             items.append((m, goals[i], Episode(batch.paths_cell[i][:k], labels, previous)))
-    return EpisodeSet.of(items), reached / max(total, 1)
+            aims.append(batch.aims_cell[i][:k])
+    episodes = EpisodeSet.of(items)
+    if aims:
+        episodes = episodes.with_aims(np.concatenate(aims))
+    return episodes, reached / max(total, 1)
+
+
+def route_aims(episodes: EpisodeSet, masks: list[np.ndarray],
+               route: RouteConfig = RouteConfig()) -> EpisodeSet:
+    """``episodes`` seeing the coarse route's aims in place of their goals: per map its block
+    graph, and per episode the route from its first node to its goal (``masks``: each map's
+    blocked mask ``[rows, cols]``, by map index)."""
+    aims = episodes.aims.copy()
+    lengths = episodes.lengths
+    for m in np.unique(episodes.map_index).tolist():
+        chosen = np.flatnonzero(episodes.map_index == m)
+        graph = BlockGraph(masks[m], route.block_for(masks[m].shape))
+        routes = CoarseRoutes(graph, episodes.nodes_cell[episodes.offsets[chosen]],
+                              episodes.goals_cell[chosen], route)
+        rows = np.concatenate([np.arange(episodes.offsets[e], episodes.offsets[e + 1])
+                               for e in chosen.tolist()])
+        aims[rows] = routes.aims(np.repeat(np.arange(chosen.size), lengths[chosen]),
+                                 episodes.nodes_cell[rows])
+    return episodes.with_aims(aims)
 
 
 def save_checkpoint(path: Path, net: ScaleFreeRecallNet, data_config: DataConfig,
@@ -213,7 +244,7 @@ def train(data: TrainingData, network: NetworkConfig, config: TrainConfig, out_d
     # with the symmetries, index m of the bank is still map m itself (the identity comes first)
     bank = symmetric_bank(masks, network) if config.symmetries else \
         PyramidBank(masks, network.pool_factors, network.view_cells)
-    episodes = data.episodes
+    episodes = route_aims(data.episodes, masks) if config.coarse_route else data.episodes
     dagger = EpisodeSet.empty()
     first_epoch = 0
     metrics: dict[str, Any] = {}
