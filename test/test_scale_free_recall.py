@@ -327,3 +327,18 @@ def test_training_under_the_symmetries_is_deterministic(tiny_data, tmp_path):
                   tmp_path / "c", progress=False)
     assert a["loss"] == b["loss"] and a["loss"] != plain["loss"]
     assert load_checkpoint(tmp_path / "a" / "model.pt")["train_config"]["symmetries"] is True
+
+
+def test_maps_of_several_resolutions_are_drawn_in_range_and_deterministically():
+    from lstm_planner_core.scale_free.data import family_maps
+    config = dataclasses.replace(TINY_DATA, maps_per_family=3, resolution_m=0.05,
+                                 max_resolution_m=0.1)
+    maps, _ = family_maps(config)
+    resolutions = [m.resolution_m for m in maps]
+    assert all(0.05 <= r <= 0.1 for r in resolutions)
+    assert len(set(resolutions)) > 1
+    assert [m.resolution_m for m in family_maps(config)[0]] == resolutions
+    # without the range every map keeps the one resolution
+    assert {m.resolution_m for m in family_maps(TINY_DATA)[0]} == {TINY_DATA.resolution_m}
+    with pytest.raises(ScaleFreeError, match="max_resolution_m"):
+        dataclasses.replace(TINY_DATA, max_resolution_m=0.01)

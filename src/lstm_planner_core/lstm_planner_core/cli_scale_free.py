@@ -94,6 +94,9 @@ def _data_options(p: argparse.ArgumentParser, maps_default: int = 40) -> None:
     p.add_argument("--min-size", type=int, default=48, help="smallest map side (cells)")
     p.add_argument("--max-size", type=int, default=256, help="largest map side (cells)")
     p.add_argument("--resolution", type=float, default=0.05, help="metres per cell")
+    p.add_argument("--max-resolution", type=float, default=None, metavar="M",
+                   help="draw each map's metres per cell log-uniformly between --resolution "
+                        "and this (default: every map at --resolution)")
     p.add_argument("--data-seed", type=int, default=0, help="seed of the maps and queries")
     p.add_argument("--min-distance", type=float, default=0.5,
                    help="start and goal at least this far apart (m)")
@@ -103,6 +106,7 @@ def _data_config(args: argparse.Namespace):
     from lstm_planner_core.scale_free.config import DataConfig
     fields = {"maps_per_family": args.maps_per_family, "min_size_cells": args.min_size,
               "max_size_cells": args.max_size, "resolution_m": args.resolution,
+              "max_resolution_m": args.max_resolution,
               "seed": args.data_seed, "min_distance_m": args.min_distance}
     if args.family_names:
         fields["families"] = tuple(args.family_names)

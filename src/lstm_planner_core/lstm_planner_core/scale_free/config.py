@@ -82,6 +82,9 @@ class DataConfig:
         seed: seed of the maps (map ``i`` of a family has seed ``seed + i``) and the queries.
         min_size_cells, max_size_cells: map sides are drawn log-uniformly in this range.
         resolution_m: metres per cell of the maps.
+        max_resolution_m: when set, each map's resolution is drawn log-uniformly between
+            ``resolution_m`` and this (the families scale their features in metres, so the same
+            family shows other widths in cells).
         goals_per_map: goals per map (one cost-to-go field each).
         starts_per_goal: starts per goal.
         min_distance_m: start and goal at least this far apart (m).
@@ -95,6 +98,7 @@ class DataConfig:
     min_size_cells: int = 48
     max_size_cells: int = 256
     resolution_m: float = 0.05
+    max_resolution_m: float | None = None
     goals_per_map: int = 4
     starts_per_goal: int = 4
     min_distance_m: float = 0.5
@@ -114,6 +118,9 @@ class DataConfig:
         if self.max_size_cells < self.min_size_cells:
             raise ScaleFreeError("max_size_cells must be >= min_size_cells")
         require_finite(self.resolution_m, "resolution_m", ScaleFreeError, above=0.0)
+        if self.max_resolution_m is not None:
+            require_finite(self.max_resolution_m, "max_resolution_m", ScaleFreeError,
+                           at_least=float(self.resolution_m))
         require_int(self.goals_per_map, "goals_per_map", ScaleFreeError)
         require_int(self.starts_per_goal, "starts_per_goal", ScaleFreeError)
         require_finite(self.min_distance_m, "min_distance_m", ScaleFreeError, at_least=0.0)

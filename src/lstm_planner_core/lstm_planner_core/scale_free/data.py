@@ -181,7 +181,11 @@ def family_maps(config: DataConfig, seed_base: int = 0, progress: bool = False
         rng = np.random.default_rng([config.seed + seed_base, index, i])
         size = int(round(math.exp(rng.uniform(lo, hi))))
         size = min(max(size, config.min_size_cells), config.max_size_cells)
-        maps.append(generate(family, seed_base + config.seed + i, size, config.resolution_m))
+        resolution = config.resolution_m
+        if config.max_resolution_m is not None:
+            resolution = float(math.exp(rng.uniform(math.log(config.resolution_m),
+                                                    math.log(config.max_resolution_m))))
+        maps.append(generate(family, seed_base + config.seed + i, size, resolution))
         families.append(family)
     return maps, families
 
