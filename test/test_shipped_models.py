@@ -117,9 +117,9 @@ def test_the_planner_recalls_with_the_models_own_settings() -> None:
 def test_the_scale_free_model_keeps_its_floor_on_unseen_family_maps() -> None:
     """models/scale_free, network only at the planner's 8 attempts and steering for the goal
     alone (no coarse route), on unseen 200-cell family maps (seeds of the evaluation, above
-    every training seed): its recorded 100%, 100% and 85% with margin (the version before the
-    action mask had 95%, 100% and 30%), and a mean well above models/general's 55% on the same
-    queries."""
+    every training seed): its recorded 100%, 100% and 100% with margin (run 5 had 100%, 100%
+    and 85%; the version before the action mask 95%, 100% and 30%), and a mean well above
+    models/general's 55% on the same queries."""
     from lstm_planner_core.evaluate_families import FamilyEvalConfig, evaluate_families
     from lstm_planner_core.scale_free.attempts import SymmetricScaleFree
 
@@ -129,8 +129,8 @@ def test_the_scale_free_model_keeps_its_floor_on_unseen_family_maps() -> None:
     config = FamilyEvalConfig(families=("cave", "warehouse", "clutter"), maps_per_family=1,
                               size_cells=200, pairs=20, attempts=(8,))
     rates = {r.family: r.results[0].solved_rate for r in evaluate_families(planner, config)}
-    assert rates["cave"] >= 0.9 and rates["warehouse"] >= 0.9 and rates["clutter"] >= 0.6
-    assert np.mean(list(rates.values())) >= 0.85
+    assert rates["cave"] >= 0.9 and rates["warehouse"] >= 0.9 and rates["clutter"] >= 0.8
+    assert np.mean(list(rates.values())) >= 0.9
 
 
 def test_the_scale_free_model_following_the_coarse_route_solves_rooms_and_mazes() -> None:
@@ -151,3 +151,16 @@ def test_the_scale_free_model_following_the_coarse_route_solves_rooms_and_mazes(
                         for r in evaluate_families(planner, config)}
     assert min(rates[True].values()) >= 0.9, rates
     assert np.mean(list(rates[True].values())) > np.mean(list(rates[False].values())), rates
+
+
+def test_the_scale_free_model_following_the_coarse_route_solves_with_one_recall() -> None:
+    """One recall along the coarse route, on unseen 128-cell rooms, maze and clutter maps: at
+    least 90% each (recorded: 100% on all three; run 5, before the mixed-resolution data, had
+    95%, 100% and 70%)."""
+    from lstm_planner_core.evaluate_families import FamilyEvalConfig, evaluate_families
+
+    planner = LearnedPlanner.from_model_dir(ROOT / "models" / "scale_free", PlannerConfig())
+    config = FamilyEvalConfig(families=("rooms", "maze", "clutter"), maps_per_family=1,
+                              size_cells=128, pairs=20, attempts=(1,))
+    rates = {r.family: r.results[0].solved_rate for r in evaluate_families(planner, config)}
+    assert min(rates.values()) >= 0.9, rates

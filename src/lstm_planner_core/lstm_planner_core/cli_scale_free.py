@@ -82,6 +82,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                     help="also every MovingAI .map + .scen in DIR (evaluation only)")
     ev.add_argument("--max-queries", type=int, default=200, help="scenarios per MovingAI map")
     ev.add_argument("--json", type=Path, metavar="FILE", help="write every figure as JSON")
+    ev.add_argument("--no-coarse-route", dest="coarse_route", action="store_false",
+                    help="steer for the goal alone instead of the map's coarse route (the "
+                         "planner follows the route by default, so this evaluation does too)")
     ev.add_argument("--threads", type=int, default=1, help="torch threads")
     ev.add_argument("--no-progress", action="store_true", help="no progress bars")
     ev.set_defaults(func=run_evaluate)
@@ -167,6 +170,7 @@ def run_evaluate(args: argparse.Namespace) -> int:
     """Evaluate a trained network, network only."""
     import torch
 
+    from lstm_planner_core.scale_free.coarse_route import RouteConfig
     from lstm_planner_core.scale_free.evaluate import (
         evaluate_families,
         evaluate_movingai,
@@ -180,7 +184,8 @@ def run_evaluate(args: argparse.Namespace) -> int:
         raise UserError("say what to evaluate on: --families and/or --movingai DIR")
     factor = load_checkpoint(args.model)["train_config"].get("max_steps_factor", 3.0)
     recaller = ScaleFreeRecaller(load_network(args.model), max_steps_factor=factor,
-                                 stop_on_collision=True)
+                                 stop_on_collision=True,
+                                 route=RouteConfig() if args.coarse_route else None)
     report: dict = {}
     if args.families:
         config = _data_config(args)
