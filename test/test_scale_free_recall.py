@@ -27,7 +27,7 @@ from lstm_planner_core.scale_free.data import (
     step_limit,
 )
 from lstm_planner_core.scale_free.evaluate import evaluate_map
-from lstm_planner_core.scale_free.network import ScaleFreeRecallNet
+from lstm_planner_core.scale_free.network import ScaleFreeRecallNet, straight_to_aim_net
 from lstm_planner_core.scale_free.oracle import TeacherOracle, teacher_episodes
 from lstm_planner_core.scale_free.recall import ScaleFreeRecaller, free_moves
 from lstm_planner_core.scale_free.train import (
@@ -48,16 +48,7 @@ TINY_DATA = DataConfig(families=("rooms", "maze"), maps_per_family=1, min_size_c
 
 def straight_to_goal_net(config: NetworkConfig = SMALL) -> ScaleFreeRecallNet:
     """A network whose step is exactly one full step towards the goal (hand-set weights)."""
-    net = ScaleFreeRecallNet(config)
-    h = config.hidden_size
-    with torch.no_grad():
-        for p in net.head.parameters():
-            p.zero_()
-        first, last = net.head[0], net.head[2]
-        for unit, (feature, sign) in enumerate(((0, 1), (0, -1), (1, 1), (1, -1))):
-            first.weight[unit, h + feature] = sign
-            last.weight[feature, unit] = 10.0 * sign
-    return net.eval()
+    return straight_to_aim_net(config)
 
 
 def wall_map() -> OccupancyMap:
@@ -342,3 +333,27 @@ def test_maps_of_several_resolutions_are_drawn_in_range_and_deterministically():
     assert {m.resolution_m for m in family_maps(TINY_DATA)[0]} == {TINY_DATA.resolution_m}
     with pytest.raises(ScaleFreeError, match="max_resolution_m"):
         dataclasses.replace(TINY_DATA, max_resolution_m=0.01)
+
+
+def test_the_straight_baseline_steps_one_full_step_for_its_aim_whatever_it_sees(tmp_path,
+                                                                                tiny_data,
+                                                                                capsys):
+    net = straight_to_aim_net(SMALL)
+    rng = np.random.default_rng(3)
+    angles = rng.uniform(-np.pi, np.pi, 6)
+    scalars = torch.zeros((6, 5))
+    scalars[:, 0], scalars[:, 1] = torch.tensor(np.cos(angles)), torch.tensor(np.sin(angles))
+    views = torch.tensor(rng.uniform(0, 1, (6, SMALL.view_channels, 9, 9)), dtype=torch.float32)
+    with torch.no_grad():
+        step, _ = net.step(views, scalars, torch.zeros((6, 2)), None)
+    np.testing.assert_allclose(step.numpy(), scalars[:, :2].numpy(), atol=1e-6)
+    # the evaluate command runs it in place of the checkpoint's network
+    train(tiny_data, SMALL, TrainConfig(epochs=1, batch_episodes=4, dagger_from_epoch=9),
+          tmp_path / "run", progress=False)
+    report = tmp_path / "straight.json"
+    assert cli.main(["scale-free", "evaluate", "--model", str(tmp_path / "run" / "model.pt"),
+                     "--families", "--family", "rooms", "--maps-per-family", "1",
+                     "--min-size", "32", "--max-size", "32", "--queries", "3",
+                     "--baseline-straight", "--json", str(report), "--no-progress"]) == 0
+    assert 0.0 <= json.loads(report.read_text())["families"]["summary"]["rooms"][
+        "success_mean"] <= 1.0

@@ -85,6 +85,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     ev.add_argument("--no-coarse-route", dest="coarse_route", action="store_false",
                     help="steer for the goal alone instead of the map's coarse route (the "
                          "planner follows the route by default, so this evaluation does too)")
+    ev.add_argument("--baseline-straight", action="store_true",
+                    help="replace the network by hand-set weights that step straight for the "
+                         "aim (the route's portal, or the goal), with the model's action mask: "
+                         "what the route and the mask do without learning")
     ev.add_argument("--threads", type=int, default=1, help="torch threads")
     ev.add_argument("--no-progress", action="store_true", help="no progress bars")
     ev.set_defaults(func=run_evaluate)
@@ -177,13 +181,17 @@ def run_evaluate(args: argparse.Namespace) -> int:
         format_table,
         summarise,
     )
+    from lstm_planner_core.scale_free.network import straight_to_aim_net
     from lstm_planner_core.scale_free.recall import ScaleFreeRecaller
     from lstm_planner_core.scale_free.train import load_checkpoint, load_network
     torch.set_num_threads(args.threads)
     if not (args.families or args.movingai):
         raise UserError("say what to evaluate on: --families and/or --movingai DIR")
     factor = load_checkpoint(args.model)["train_config"].get("max_steps_factor", 3.0)
-    recaller = ScaleFreeRecaller(load_network(args.model), max_steps_factor=factor,
+    net = load_network(args.model)
+    if args.baseline_straight:
+        net = straight_to_aim_net(net.config)
+    recaller = ScaleFreeRecaller(net, max_steps_factor=factor,
                                  stop_on_collision=True,
                                  route=RouteConfig() if args.coarse_route else None)
     report: dict = {}

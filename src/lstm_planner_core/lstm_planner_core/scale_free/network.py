@@ -13,7 +13,7 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-from lstm_planner_core.scale_free.config import NetworkConfig
+from lstm_planner_core.scale_free.config import NetworkConfig, ScaleFreeError
 from lstm_planner_core.scale_free.views import SCALAR_FEATURES
 
 LSTMState = tuple[torch.Tensor, torch.Tensor]
@@ -83,3 +83,22 @@ class ScaleFreeRecallNet(nn.Module):
         out, new_state = self.forward(views[:, None], scalars[:, None], previous[:, None],
                                       state)
         return out[:, 0], new_state
+
+
+def straight_to_aim_net(config: NetworkConfig) -> ScaleFreeRecallNet:
+    """A network with hand-set weights whose every step is one full step straight for its aim
+    (the goal, or the coarse route's portal): no learning at all. It is the baseline that says
+    what the route and the action mask do alone; the head reads the aim's unit direction from
+    the goal features and saturates it to a full step."""
+    net = ScaleFreeRecallNet(config)
+    h = config.hidden_size
+    with torch.no_grad():
+        for p in net.head.parameters():
+            p.zero_()
+        first, last = net.head[0], net.head[2]
+        if not (isinstance(first, nn.Linear) and isinstance(last, nn.Linear)):
+            raise ScaleFreeError("the head's first and last layers must be linear")
+        for unit, (feature, sign) in enumerate(((0, 1), (0, -1), (1, 1), (1, -1))):
+            first.weight[unit, h + feature] = sign
+            last.weight[feature, unit] = 10.0 * sign
+    return net.eval()
