@@ -336,8 +336,7 @@ def test_maps_of_several_resolutions_are_drawn_in_range_and_deterministically():
 
 
 def test_the_straight_baseline_steps_one_full_step_for_its_aim_whatever_it_sees(tmp_path,
-                                                                                tiny_data,
-                                                                                capsys):
+                                                                                tiny_data):
     net = straight_to_aim_net(SMALL)
     rng = np.random.default_rng(3)
     angles = rng.uniform(-np.pi, np.pi, 6)
