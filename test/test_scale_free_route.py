@@ -11,7 +11,7 @@ from lstm_planner_core.collision import polyline_blocked
 from lstm_planner_core.occupancy_map import OccupancyMap
 from lstm_planner_core.scale_free.augment import transformed_episodes
 from lstm_planner_core.scale_free.coarse_route import BlockGraph, CoarseRoutes, RouteConfig
-from lstm_planner_core.scale_free.config import ScaleFreeError, TrainConfig
+from lstm_planner_core.scale_free.config import DataConfig, ScaleFreeError, TrainConfig
 from lstm_planner_core.scale_free.data import EpisodeSet
 from lstm_planner_core.scale_free.oracle import TeacherOracle, teacher_episodes
 from lstm_planner_core.scale_free.recall import ScaleFreeRecaller
@@ -70,6 +70,60 @@ def test_the_route_between_two_rooms_passes_the_door():
     np.testing.assert_allclose(routes.aims(np.array([0]), np.array([[5.5, 3.5]]))[0], goal[0])
 
 
+def test_a_side_with_two_openings_has_its_portal_in_one_of_them_not_on_the_wall():
+    blocked = np.zeros((8, 16), dtype=bool)
+    blocked[1:7, 8] = True               # the right block's first column, open in rows 0 and 7
+    graph = BlockGraph(blocked, 8)
+    assert graph.nodes == 2 and len(graph.edges) == 1
+    portal = graph.portal(np.array([0]), np.array([1]))[0]
+    # the touching pairs' mean (8, 4) is on the wall; the portal is one of the two openings
+    assert any(np.allclose(portal, p) for p in ([8.0, 0.5], [8.0, 7.5]))
+    # a side open along its whole length keeps the mean, its middle
+    open_graph = BlockGraph(np.zeros((8, 16), dtype=bool), 8)
+    np.testing.assert_allclose(open_graph.portal(np.array([0]), np.array([1])), [[8.0, 4.0]])
+
+
+def narrow_and_wide_doors() -> OccupancyMap:
+    """40 x 40 cells at 0.05 m: a wall along column 20 with a one-cell door in row 10 and a
+    wide door in rows 28-35."""
+    grid = np.zeros((40, 40), dtype=np.int8)
+    grid[:, 20] = 100
+    grid[10, 20] = 0
+    grid[28:36, 20] = 0
+    return OccupancyMap(grid, 0.05)
+
+
+def route_centres(routes: CoarseRoutes, start: np.ndarray) -> np.ndarray:
+    """float64 [K, 2]: the centres of the components query 0's route passes from ``start``
+    (fails on a cycle)."""
+    graph, here, seen = routes.graph, int(routes.graph.node_of(start)[0]), []
+    while here != routes.goal_nodes[0]:
+        assert here not in seen
+        seen.append(here)
+        here = int(routes.next_node[0, here])
+    return graph.centres[seen + [here]]
+
+
+def test_routes_that_follow_the_teacher_take_its_door_not_the_shortest_one():
+    occupancy = narrow_and_wide_doors()
+    # a steep clearance penalty: the narrow door costs the teacher more than the detour
+    oracle = TeacherOracle(occupancy, clearance_penalty=30.0)
+    start, goal = np.array([[5.5, 4.5]]), np.array([[35.5, 8.5]])    # not in sight
+    graph = BlockGraph(oracle.blocked, 4)
+    routes = CoarseRoutes(graph, start, goal, RouteConfig())
+    # where each route first passes the wall (column 20): the row of its first node beyond it
+    beyond = route_centres(routes, start)
+    assert beyond[beyond[:, 0] > 20.0][0, 1] < 14.0    # geometric: the narrow door (row 10)
+    field = oracle.field(goal[0])
+    length = routes.length_cell.copy()
+    routes.follow_teacher(np.array([0]), field.cost, field.next_cell)
+    beyond = route_centres(routes, start)
+    assert beyond[beyond[:, 0] > 20.0][0, 1] > 26.0    # the teacher's: the wide door
+    np.testing.assert_array_equal(routes.length_cell, length)   # the limits stay geometric
+    with pytest.raises(ScaleFreeError):
+        routes.follow_teacher(np.array([0]), field.cost[:10], field.next_cell)
+
+
 def test_route_config_rejects_bad_values_and_doubles_the_block_on_big_maps():
     with pytest.raises(ScaleFreeError):
         RouteConfig(block_cells=0)
@@ -102,8 +156,8 @@ def test_a_recall_that_follows_the_route_reaches_a_goal_behind_a_wall():
     np.testing.assert_array_equal(again[0], paths[0])
 
 
-def wall_episodes() -> tuple[np.ndarray, EpisodeSet]:
-    """The blocked mask of a 30 x 30 map walled along column 15 (open below row 24) and the
+def wall_episodes() -> tuple[OccupancyMap, EpisodeSet]:
+    """A 30 x 30 map walled along column 15 (open below row 24) and the
     teacher's episodes from the left to the right of the wall."""
     grid = np.zeros((30, 30), dtype=np.int8)
     grid[0:24, 15] = 100
@@ -112,14 +166,15 @@ def wall_episodes() -> tuple[np.ndarray, EpisodeSet]:
     field = TeacherOracle(occupancy).field(goal)
     starts = np.array([[5.5, 5.5], [8.5, 2.5]])
     runs = teacher_episodes(field, starts, 3.0, 12, np.array([80, 80]))
-    return occupancy.blocked(), EpisodeSet.of([(0, goal, e) for e in runs if e is not None])
+    return occupancy, EpisodeSet.of([(0, goal, e) for e in runs if e is not None])
 
 
 def test_route_aims_replace_the_goal_behind_the_wall_and_move_with_the_symmetries():
-    blocked, episodes = wall_episodes()
+    occupancy, episodes = wall_episodes()
+    blocked = occupancy.blocked()
     np.testing.assert_array_equal(episodes.aims, np.repeat(episodes.goals_cell,
                                                            episodes.lengths, axis=0))
-    routed = route_aims(episodes, [blocked])
+    routed = route_aims(episodes, [occupancy], DataConfig())
     first = routed.offsets[:-1]
     # at the start the goal is behind the wall: the aim is a portal on the way round it
     assert not np.allclose(routed.aims[first], episodes.goals_cell)

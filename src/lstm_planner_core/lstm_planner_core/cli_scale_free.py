@@ -65,6 +65,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     train.add_argument("--coarse-route", action="store_true",
                        help="train the network to follow the map's coarse route: every episode "
                             "sees the route's aim as its goal, and DAgger recalls along it")
+    train.add_argument("--route-block", type=int, default=2, metavar="CELLS",
+                       help="the coarse route's block side in map cells (with --coarse-route; "
+                            "the checkpoint keeps it and the planner recalls with it)")
     train.add_argument("--resume", type=Path, metavar="last.pt")
     train.add_argument("--init", type=Path, metavar="CKPT",
                        help="fine-tune from a checkpoint's weights (and a last.pt's DAgger "
@@ -85,6 +88,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     ev.add_argument("--no-coarse-route", dest="coarse_route", action="store_false",
                     help="steer for the goal alone instead of the map's coarse route (the "
                          "planner follows the route by default, so this evaluation does too)")
+    ev.add_argument("--route-block", type=int, default=None, metavar="CELLS",
+                    help="the coarse route's block side in map cells (default: the "
+                         "checkpoint's own)")
     ev.add_argument("--baseline-straight", action="store_true",
                     help="replace the network by hand-set weights that step straight for the "
                          "aim (the route's portal, or the goal), with the model's action mask: "
@@ -162,7 +168,8 @@ def run_train(args: argparse.Namespace) -> int:
                              dagger_queries_per_map=args.dagger_queries,
                              dagger_teacher_share=args.dagger_teacher_share,
                              seed=args.seed, threads=args.threads,
-                             symmetries=args.symmetries, coarse_route=args.coarse_route)
+                             symmetries=args.symmetries, coarse_route=args.coarse_route,
+                             route_block_cells=args.route_block)
     metrics = train(data, network, config, args.out, resume=args.resume,
                     progress=not args.no_progress, init=args.init)
     print(f"epoch {metrics.get('epoch')}: loss {metrics.get('loss', float('nan')):.5f}; "
@@ -174,7 +181,6 @@ def run_evaluate(args: argparse.Namespace) -> int:
     """Evaluate a trained network, network only."""
     import torch
 
-    from lstm_planner_core.scale_free.coarse_route import RouteConfig
     from lstm_planner_core.scale_free.evaluate import (
         evaluate_families,
         evaluate_movingai,
@@ -183,17 +189,25 @@ def run_evaluate(args: argparse.Namespace) -> int:
     )
     from lstm_planner_core.scale_free.network import straight_to_aim_net
     from lstm_planner_core.scale_free.recall import ScaleFreeRecaller
-    from lstm_planner_core.scale_free.train import load_checkpoint, load_network
+    from lstm_planner_core.scale_free.train import (
+        load_checkpoint,
+        load_network,
+        route_of_checkpoint,
+    )
     torch.set_num_threads(args.threads)
     if not (args.families or args.movingai):
         raise UserError("say what to evaluate on: --families and/or --movingai DIR")
-    factor = load_checkpoint(args.model)["train_config"].get("max_steps_factor", 3.0)
+    payload = load_checkpoint(args.model)
+    factor = payload["train_config"].get("max_steps_factor", 3.0)
+    route = route_of_checkpoint(payload)
+    if args.route_block is not None:
+        route = dataclasses.replace(route, block_cells=args.route_block)
     net = load_network(args.model)
     if args.baseline_straight:
         net = straight_to_aim_net(net.config)
     recaller = ScaleFreeRecaller(net, max_steps_factor=factor,
                                  stop_on_collision=True,
-                                 route=RouteConfig() if args.coarse_route else None)
+                                 route=route if args.coarse_route else None)
     report: dict = {}
     if args.families:
         config = _data_config(args)

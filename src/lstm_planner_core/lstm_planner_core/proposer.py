@@ -153,7 +153,8 @@ def load_proposer(path: str | Path, config: PlannerConfig = PlannerConfig()) -> 
     LSTM of the paper's design (:class:`NetworkProposer`), or the scale-free recall network
     with its eight attempts, from either end of the query on four grid symmetries
     (:class:`lstm_planner_core.scale_free.attempts.SymmetricScaleFree`) and following the
-    map's coarse route when ``config.coarse_route`` is on, told apart by the checkpoint's own
+    map's coarse route (of the checkpoint's block side) when ``config.coarse_route`` is on,
+    told apart by the checkpoint's own
     ``format``.
 
     Raises:
@@ -164,12 +165,15 @@ def load_proposer(path: str | Path, config: PlannerConfig = PlannerConfig()) -> 
     from lstm_planner_core.scale_free.train import CHECKPOINT_FORMAT
     if file.is_file() and checkpoint_format(file) == CHECKPOINT_FORMAT:
         from lstm_planner_core.scale_free.attempts import SymmetricScaleFree
-        from lstm_planner_core.scale_free.coarse_route import RouteConfig
         from lstm_planner_core.scale_free.config import ScaleFreeError
         from lstm_planner_core.scale_free.recall import ScaleFreeRecaller
-        from lstm_planner_core.scale_free.train import load_network
+        from lstm_planner_core.scale_free.train import (
+            load_checkpoint,
+            load_network,
+            route_of_checkpoint,
+        )
         try:
-            route = RouteConfig() if config.coarse_route else None
+            route = route_of_checkpoint(load_checkpoint(file)) if config.coarse_route else None
             return SymmetricScaleFree(ScaleFreeRecaller(load_network(file), route=route))
         except (ScaleFreeError, OSError, RuntimeError) as exc:
             reason = (str(exc).strip().splitlines() or [type(exc).__name__])[0]

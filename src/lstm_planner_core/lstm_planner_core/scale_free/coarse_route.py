@@ -4,11 +4,12 @@ The map is cut into ``block_cells x block_cells`` blocks, and each block's free 
 their 4-connected components (a block split by a wall holds two components). Those components
 are the graph's nodes; two components in side-by-side blocks are joined when free cells of
 each touch across the blocks' shared side. The edge's *portal* is the mean of the touching
-pairs' midpoints, its cost the distance from one component's centre through the portal to the
-other's. The graph is exact about connectivity (a 4-connected free path exists between two
-cells iff their components are joined), so a query whose goal is reachable always has a route;
-it is coarse about length (about one node per block, so ``block_cells ** 2`` times fewer nodes
-than the map has cells).
+pairs' midpoints (or, where that mean falls on a wall between two openings of the side, the
+touching pair nearest it), its cost the distance from one component's centre through the
+portal to the other's. The graph is exact about connectivity (a 4-connected free path exists
+between two cells iff their components are joined), so a query whose goal is reachable always
+has a route; it is coarse about length (about one node per block, so ``block_cells ** 2``
+times fewer nodes than the map has cells).
 
 One Dijkstra from the goal's component gives every component's cost-to-go and its next
 component; :meth:`CoarseRoutes.aims` turns that into the point each query's recall steers for:
@@ -123,8 +124,16 @@ class BlockGraph:
         inverse = inverse.reshape(-1)
         e = keys.size
         hits = np.bincount(inverse, minlength=e).astype(np.float64)
-        portal = np.stack([np.bincount(inverse, mid[:, 0], e), np.bincount(inverse, mid[:, 1], e)],
-                          1) / np.maximum(hits, 1)[:, None]
+        mean = np.stack([np.bincount(inverse, mid[:, 0], e), np.bincount(inverse, mid[:, 1], e)],
+                        1) / np.maximum(hits, 1)[:, None]
+        # A side with two openings has its mean on the wall between them: there the portal is
+        # the touching pair nearest the mean. The mean stands where it lies on an opening
+        # (within half a cell of a touching pair's midpoint along the shared side).
+        gap = np.linalg.norm(mid - mean[inverse], axis=1)
+        order = np.lexsort((gap, inverse))
+        first = order[np.searchsorted(inverse[order], np.arange(e))]
+        on_opening = gap[first] <= 0.5 + 1e-9
+        portal = np.where(on_opening[:, None], mean, mid[first])
         ea, eb = keys // n, keys % n
         cost = (np.linalg.norm(self.centres[ea] - portal, axis=1)
                 + np.linalg.norm(portal - self.centres[eb], axis=1))
@@ -149,6 +158,13 @@ class BlockGraph:
         inside = (col >= 0) & (row >= 0) & (col < cols) & (row < rows)
         out = self.labels[np.clip(row, 0, rows - 1), np.clip(col, 0, cols - 1)]
         return np.where(inside, out, -1)
+
+    def joined(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """bool ``[N]``: components ``a[i]`` and ``b[i]`` share an edge."""
+        keys = np.asarray(a, np.int64) * self.nodes + np.asarray(b, np.int64)
+        at = np.clip(np.searchsorted(self._edge_keys, keys), 0, self._edge_keys.size - 1)
+        return self._edge_keys[at] == keys if self._edge_keys.size else np.zeros(keys.shape,
+                                                                                  bool)
 
     def portal(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
         """float64 ``[N, 2]``: the portal between joined components ``a[i]`` and ``b[i]``."""
@@ -188,6 +204,39 @@ class CoarseRoutes:
                                   axis=1)
             self.length_cell[mine] = np.where(ok, dist[np.maximum(start_nodes[mine], 0)] + near,
                                               np.inf)
+
+    def follow_teacher(self, queries: np.ndarray, cost_cell: np.ndarray,
+                       next_cell: np.ndarray) -> None:
+        """Route queries ``queries`` (one goal) as a cell-level teacher would: each component
+        leads to the component of the teacher's next cell from its own cheapest cell.
+
+        ``cost_cell`` float64 ``[rows * cols]`` is the teacher's cost-to-go (inf: no way),
+        ``next_cell`` int ``[rows * cols]`` its next cell (row-major). Costs fall strictly
+        along the teacher's steps, so the table has no cycle and ends at the goal's
+        component; the teacher's steps (8-connected, a diagonal only through four free
+        cells) always cross a graph edge, and a component whose step would not keeps its
+        geometric next. A network trained to steer for these aims sees aims that agree with
+        the teacher's labels (the geometric route may pick another door than the teacher's
+        clearance-weighted one); :attr:`length_cell` stays the geometric route's.
+        """
+        g = self.graph
+        labels = g.labels.ravel()
+        cost = np.asarray(cost_cell, dtype=np.float64).reshape(-1)
+        nxt = np.asarray(next_cell, dtype=np.int64).reshape(-1)
+        if cost.size != labels.size or nxt.size != labels.size:
+            raise ScaleFreeError(f"teacher tables of {cost.size} and {nxt.size} cells for a "
+                                 f"map of {labels.size}")
+        cells = np.flatnonzero(labels >= 0)
+        order = cells[np.lexsort((cost[cells], labels[cells]))]
+        rep = order[np.searchsorted(labels[order], np.arange(g.nodes))]   # cheapest cell
+        there = labels[nxt[rep]]
+        here = np.arange(g.nodes)
+        reachable = np.isfinite(cost[rep])
+        ok = reachable & (there >= 0) & ((there == here) | g.joined(here, np.maximum(there, 0)))
+        q = np.asarray(queries, dtype=np.int64).reshape(-1)
+        for i in q.tolist():
+            self.next_node[i] = np.where(ok, there, self.next_node[i]).astype(np.int32)
+            self.routed[i] = reachable
 
     def step_limits(self, octile_limits: np.ndarray, step_cells: float) -> np.ndarray:
         """int64 ``[N]``: per query the larger of ``octile_limits`` and ``limit_factor`` times

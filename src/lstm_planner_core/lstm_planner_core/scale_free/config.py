@@ -153,7 +153,9 @@ class TrainConfig:
             symmetries (:mod:`.augment`; DAgger recalls on the maps themselves).
         coarse_route: train the network to follow the map's coarse route
             (:mod:`.coarse_route`): the teacher's episodes see the route's aim in place of the
-            goal, and DAgger recalls along the route, as the planner does.
+            goal, and DAgger recalls along the route, as the planner does. The route
+            follows the teacher's doors (:meth:`.coarse_route.CoarseRoutes.follow_teacher`).
+        route_block_cells: the coarse route's block side (map cells) in training.
     """
 
     epochs: int = 12
@@ -169,6 +171,7 @@ class TrainConfig:
     threads: int = 1
     symmetries: bool = False
     coarse_route: bool = False
+    route_block_cells: int = 2
 
     def __post_init__(self) -> None:
         if not isinstance(self.symmetries, bool):
@@ -189,6 +192,7 @@ class TrainConfig:
         require_finite(self.max_steps_factor, "max_steps_factor", ScaleFreeError, at_least=1.0)
         require_int(self.seed, "seed", ScaleFreeError, minimum=0)
         require_int(self.threads, "threads", ScaleFreeError)
+        require_int(self.route_block_cells, "route_block_cells", ScaleFreeError)
 
 
 C = TypeVar("C", NetworkConfig, DataConfig, TrainConfig)

@@ -31,6 +31,7 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
+from lstm_planner_core.occupancy_map import OccupancyMap
 from lstm_planner_core.queries import QueryRegion, QuerySamplingError, sample_queries
 from lstm_planner_core.scale_free.augment import symmetric_bank, transformed_episodes
 from lstm_planner_core.scale_free.coarse_route import BlockGraph, CoarseRoutes, RouteConfig
@@ -133,9 +134,11 @@ def dagger_round(net: ScaleFreeRecallNet, data: TrainingData, bank: PyramidBank,
         limits = step_limit(starts, goals, step, train.max_steps_factor)
         guide = None
         if train.coarse_route:
-            route = RouteConfig()
+            route = RouteConfig(block_cells=train.route_block_cells)
             routes = CoarseRoutes(BlockGraph(oracle.blocked, route.block_for(
                 oracle.blocked.shape)), starts, goals, route)
+            for i, f in enumerate(fields):
+                routes.follow_teacher(np.array([i]), f.cost, f.next_cell)
             limits, guide = routes.step_limits(limits, step), routes.aims
         batch = recall_cells(net, bank, m, oracle.blocked, starts, goals, limits,
                              teacher=teacher, teacher_share=train.dagger_teacher_share,
@@ -156,18 +159,26 @@ def dagger_round(net: ScaleFreeRecallNet, data: TrainingData, bank: PyramidBank,
     return episodes, reached / max(total, 1)
 
 
-def route_aims(episodes: EpisodeSet, masks: list[np.ndarray],
+def route_aims(episodes: EpisodeSet, maps: list[OccupancyMap], config: DataConfig,
                route: RouteConfig = RouteConfig()) -> EpisodeSet:
-    """``episodes`` seeing the coarse route's aims in place of their goals: per map its block
-    graph, and per episode the route from its first node to its goal (``masks``: each map's
-    blocked mask ``[rows, cols]``, by map index)."""
+    """``episodes`` seeing the coarse route's aims in place of their goals: per map (``maps``,
+    by map index) its block graph, and per episode the route from its first node to its goal,
+    through the teacher's own doors (:meth:`CoarseRoutes.follow_teacher`; one teacher field,
+    of ``config``'s clearance, per distinct goal)."""
     aims = episodes.aims.copy()
     lengths = episodes.lengths
     for m in np.unique(episodes.map_index).tolist():
         chosen = np.flatnonzero(episodes.map_index == m)
-        graph = BlockGraph(masks[m], route.block_for(masks[m].shape))
-        routes = CoarseRoutes(graph, episodes.nodes_cell[episodes.offsets[chosen]],
-                              episodes.goals_cell[chosen], route)
+        oracle = TeacherOracle(maps[m], clearance_m=config.clearance_m,
+                               clearance_penalty=config.clearance_penalty)
+        graph = BlockGraph(oracle.blocked, route.block_for(oracle.blocked.shape))
+        goals = episodes.goals_cell[chosen]
+        routes = CoarseRoutes(graph, episodes.nodes_cell[episodes.offsets[chosen]], goals,
+                              route)
+        distinct, where = np.unique(goals, axis=0, return_inverse=True)
+        for g, goal in enumerate(distinct):
+            f = oracle.field(goal)
+            routes.follow_teacher(np.flatnonzero(where.reshape(-1) == g), f.cost, f.next_cell)
         rows = np.concatenate([np.arange(episodes.offsets[e], episodes.offsets[e + 1])
                                for e in chosen.tolist()])
         aims[rows] = routes.aims(np.repeat(np.arange(chosen.size), lengths[chosen]),
@@ -212,6 +223,13 @@ def load_checkpoint(path: str | Path) -> dict[str, Any]:
     return payload
 
 
+def route_of_checkpoint(payload: dict[str, Any]) -> RouteConfig:
+    """The coarse route a checkpoint's network was trained to follow (the default route for
+    one trained without it, or before the block side was a setting)."""
+    block = payload.get("train_config", {}).get("route_block_cells", RouteConfig.block_cells)
+    return RouteConfig(block_cells=int(block))
+
+
 def load_network(path: str | Path) -> ScaleFreeRecallNet:
     """The trained network of a checkpoint, in eval mode."""
     payload = load_checkpoint(path)
@@ -244,7 +262,8 @@ def train(data: TrainingData, network: NetworkConfig, config: TrainConfig, out_d
     # with the symmetries, index m of the bank is still map m itself (the identity comes first)
     bank = symmetric_bank(masks, network) if config.symmetries else \
         PyramidBank(masks, network.pool_factors, network.view_cells)
-    episodes = route_aims(data.episodes, masks) if config.coarse_route else data.episodes
+    episodes = route_aims(data.episodes, data.maps, data.config, RouteConfig(
+        block_cells=config.route_block_cells)) if config.coarse_route else data.episodes
     dagger = EpisodeSet.empty()
     first_epoch = 0
     metrics: dict[str, Any] = {}
