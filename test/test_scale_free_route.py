@@ -34,6 +34,10 @@ def test_an_open_grid_has_one_node_per_block_joined_to_all_eight_neighbours():
     assert len(graph.edges) == 6
     np.testing.assert_allclose(graph.portal(np.array([0]), np.array([3])), [[2.0, 2.0]])
     np.testing.assert_allclose(graph.portal(np.array([1]), np.array([0])), [[2.0, 1.0]])
+    # the entry is half a cell past the portal, into the second component, either way
+    np.testing.assert_allclose(graph.entry(np.array([0, 3, 1, 0]), np.array([3, 0, 0, 2])),
+                               [[2.5, 2.5], [1.5, 1.5], [1.5, 1.0], [1.0, 2.5]])
+    np.testing.assert_allclose(graph.entry(np.array([1]), np.array([2])), [[1.5, 2.5]])
 
 
 def test_a_block_split_by_a_wall_holds_two_components_that_are_not_joined():

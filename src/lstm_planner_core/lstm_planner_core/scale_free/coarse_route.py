@@ -13,8 +13,9 @@ times fewer nodes than the map has cells).
 
 One Dijkstra from the goal's component gives every component's cost-to-go and its next
 component; :meth:`CoarseRoutes.aims` turns that into the point each query's recall steers for:
-the farthest of the next ``horizon`` portals (the goal last) that the node sees over a free
-straight segment, else the first. The recall network does the rest: it steps in the map's
+the farthest of the next ``horizon`` portal *entries* (half a cell past each portal, into the
+next component, so a node that reaches one has crossed; the goal last) that the node sees over
+a free straight segment, else the first. The recall network does the rest: it steps in the map's
 own cells towards that point, so the route only has to say which door, not how to pass it.
 All coordinates are continuous cell coordinates ``(col, row)``.
 """
@@ -94,8 +95,9 @@ class BlockGraph:
         count = np.bincount(lab, minlength=n).astype(np.float64)
         self.centres = np.stack([np.bincount(lab, c_idx + 0.5, n) / np.maximum(count, 1),
                                  np.bincount(lab, r_idx + 0.5, n) / np.maximum(count, 1)], 1)
-        pairs, mids = [], []
-        # side-by-side free cells in different blocks, along columns then along rows
+        pairs, mids, ahead = [], [], []
+        # side-by-side free cells in different blocks, along columns then along rows; `ahead`
+        # is half a cell across the boundary, from the pair's first cell to its second
         for axis in (1, 0):
             a = labels[:, :-1] if axis == 1 else labels[:-1, :]
             b = labels[:, 1:] if axis == 1 else labels[1:, :]
@@ -104,6 +106,7 @@ class BlockGraph:
             mid_c = cc + (1.0 if axis == 1 else 0.5)
             mid_r = rr + (0.5 if axis == 1 else 1.0)
             mids.append(np.stack([mid_c, mid_r], 1))
+            ahead.append(np.tile([0.5, 0.0] if axis == 1 else [0.0, 0.5], (rr.size, 1)))
         # diagonal neighbours across a block corner whose four cells are all free
         corner_r = np.arange(f - 1, rows - 1, f)
         corner_c = np.arange(f - 1, cols - 1, f)
@@ -117,8 +120,11 @@ class BlockGraph:
             pairs += [np.stack([labels[rr, cc], labels[rr + 1, cc + 1]], 1),
                       np.stack([labels[rr, cc + 1], labels[rr + 1, cc]], 1)]
             mids += [corner, corner]
+            ahead += [np.tile([0.5, 0.5], (rr.size, 1)), np.tile([-0.5, 0.5], (rr.size, 1))]
         pair = np.concatenate(pairs).reshape(-1, 2)
         mid = np.concatenate(mids).reshape(-1, 2)
+        across = np.concatenate(ahead).reshape(-1, 2)
+        across = np.where((pair[:, 0] > pair[:, 1])[:, None], -across, across)
         pair = np.sort(pair, axis=1)
         keys, inverse = np.unique(pair[:, 0] * n + pair[:, 1], return_inverse=True)
         inverse = inverse.reshape(-1)
@@ -134,6 +140,7 @@ class BlockGraph:
         first = order[np.searchsorted(inverse[order], np.arange(e))]
         on_opening = gap[first] <= 0.5 + 1e-9
         portal = np.where(on_opening[:, None], mean, mid[first])
+        self._across = across[first]                # float64 [E, 2]: from ea's side to eb's
         ea, eb = keys // n, keys % n
         cost = (np.linalg.norm(self.centres[ea] - portal, axis=1)
                 + np.linalg.norm(portal - self.centres[eb], axis=1))
@@ -171,6 +178,16 @@ class BlockGraph:
         keys = np.asarray(a, np.int64) * self.nodes + np.asarray(b, np.int64)
         at = np.clip(np.searchsorted(self._edge_keys, keys), 0, self._edge_keys.size - 1)
         return self.portals[self._edge_rows[at]]
+
+    def entry(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """float64 ``[N, 2]``: the point half a cell past the portal from ``a[i]`` into
+        ``b[i]`` (a free point of ``b[i]``'s cells): a node that reaches it has crossed."""
+        a = np.asarray(a, np.int64)
+        keys = a * self.nodes + np.asarray(b, np.int64)
+        at = np.clip(np.searchsorted(self._edge_keys, keys), 0, self._edge_keys.size - 1)
+        rows = self._edge_rows[at]
+        sign = np.where(self.edges[rows, 0] == a, 1.0, -1.0)
+        return self.portals[rows] + sign[:, None] * self._across[rows]
 
 
 class CoarseRoutes:
@@ -262,7 +279,7 @@ class CoarseRoutes:
         for j in range(h):
             there = self.next_node[q, here].astype(np.int64)
             step = live & (there != here)
-            cands[step, j] = self.graph.portal(here[step], there[step])
+            cands[step, j] = self.graph.entry(here[step], there[step])
             live = step & (there != self.goal_nodes[q])
             here = np.where(step, there, here)
         starts = np.repeat(nodes, h + 1, axis=0)
