@@ -154,8 +154,7 @@ def load_proposer(path: str | Path, config: PlannerConfig = PlannerConfig()) -> 
     with its eight attempts, from either end of the query on four grid symmetries
     (:class:`lstm_planner_core.scale_free.attempts.SymmetricScaleFree`) and following the
     map's coarse route (of the checkpoint's block side) when ``config.coarse_route`` is on,
-    told apart by the checkpoint's own
-    ``format``.
+    told apart by the checkpoint's own ``format``.
 
     Raises:
         ModelLoadError: missing, incomplete or corrupt model, or an unusable device.

@@ -166,27 +166,28 @@ class BlockGraph:
         out = self.labels[np.clip(row, 0, rows - 1), np.clip(col, 0, cols - 1)]
         return np.where(inside, out, -1)
 
+    def _lookup(self, a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(int64 ``[N]`` the edge row of each pair ``a[i], b[i]``, either way round; bool
+        ``[N]`` the pair is an edge: where it is not, the row is meaningless)."""
+        keys = np.asarray(a, np.int64) * self.nodes + np.asarray(b, np.int64)
+        if self._edge_keys.size == 0:
+            return np.zeros(keys.shape, np.int64), np.zeros(keys.shape, bool)
+        at = np.clip(np.searchsorted(self._edge_keys, keys), 0, self._edge_keys.size - 1)
+        return self._edge_rows[at], self._edge_keys[at] == keys
+
     def joined(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
         """bool ``[N]``: components ``a[i]`` and ``b[i]`` share an edge."""
-        keys = np.asarray(a, np.int64) * self.nodes + np.asarray(b, np.int64)
-        at = np.clip(np.searchsorted(self._edge_keys, keys), 0, self._edge_keys.size - 1)
-        return self._edge_keys[at] == keys if self._edge_keys.size else np.zeros(keys.shape,
-                                                                                  bool)
+        return self._lookup(a, b)[1]
 
     def portal(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
         """float64 ``[N, 2]``: the portal between joined components ``a[i]`` and ``b[i]``."""
-        keys = np.asarray(a, np.int64) * self.nodes + np.asarray(b, np.int64)
-        at = np.clip(np.searchsorted(self._edge_keys, keys), 0, self._edge_keys.size - 1)
-        return self.portals[self._edge_rows[at]]
+        return self.portals[self._lookup(a, b)[0]]
 
     def entry(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
         """float64 ``[N, 2]``: the point half a cell past the portal from ``a[i]`` into
         ``b[i]`` (a free point of ``b[i]``'s cells): a node that reaches it has crossed."""
-        a = np.asarray(a, np.int64)
-        keys = a * self.nodes + np.asarray(b, np.int64)
-        at = np.clip(np.searchsorted(self._edge_keys, keys), 0, self._edge_keys.size - 1)
-        rows = self._edge_rows[at]
-        sign = np.where(self.edges[rows, 0] == a, 1.0, -1.0)
+        rows = self._lookup(a, b)[0]
+        sign = np.where(self.edges[rows, 0] == np.asarray(a, np.int64), 1.0, -1.0)
         return self.portals[rows] + sign[:, None] * self._across[rows]
 
 
@@ -251,9 +252,8 @@ class CoarseRoutes:
         reachable = np.isfinite(cost[rep])
         ok = reachable & (there >= 0) & ((there == here) | g.joined(here, np.maximum(there, 0)))
         q = np.asarray(queries, dtype=np.int64).reshape(-1)
-        for i in q.tolist():
-            self.next_node[i] = np.where(ok, there, self.next_node[i]).astype(np.int32)
-            self.routed[i] = reachable
+        self.next_node[q] = np.where(ok, there, self.next_node[q]).astype(np.int32)
+        self.routed[q] = reachable
 
     def step_limits(self, octile_limits: np.ndarray, step_cells: float) -> np.ndarray:
         """int64 ``[N]``: per query the larger of ``octile_limits`` and ``limit_factor`` times
