@@ -74,6 +74,26 @@ def test_the_route_between_two_rooms_passes_the_door():
     np.testing.assert_allclose(routes.aims(np.array([0]), np.array([[5.5, 3.5]]))[0], goal[0])
 
 
+def test_at_a_corner_of_a_one_cell_corridor_the_node_steers_for_the_portal_it_sees():
+    # an L of one-cell corridor: along row 1 to column 3, then down column 3 to the goal
+    blocked = np.ones((6, 6), dtype=bool)
+    blocked[1, 0:4] = False
+    blocked[1:6, 3] = False
+    graph = BlockGraph(blocked, 2)
+    goal = np.array([[3.5, 5.5]])
+    routes = CoarseRoutes(graph, np.array([[0.5, 1.5]]), goal, RouteConfig())
+    # from the start the next component's entry is in sight, the one after it is not
+    np.testing.assert_allclose(routes.aims(np.array([0]), np.array([[0.5, 1.5]])), [[2.5, 1.5]])
+    # before the corner the entry past it (3.5, 2.5) is behind the wall: the aim is the
+    # portal on the component's own side, which the node sees
+    node = np.array([[2.2, 1.3]])
+    aim = routes.aims(np.array([0]), node)
+    np.testing.assert_allclose(aim, [[3.5, 2.0]])
+    assert not polyline_blocked(blocked, np.concatenate([node, aim])).any()
+    # round the corner the goal is in sight
+    np.testing.assert_allclose(routes.aims(np.array([0]), np.array([[3.5, 2.6]])), goal)
+
+
 def test_a_side_with_two_openings_has_its_portal_in_one_of_them_not_on_the_wall():
     blocked = np.zeros((8, 16), dtype=bool)
     blocked[1:7, 8] = True               # the right block's first column, open in rows 0 and 7

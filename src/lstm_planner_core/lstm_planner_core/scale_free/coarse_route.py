@@ -265,7 +265,13 @@ class CoarseRoutes:
 
     def aims(self, queries: np.ndarray, nodes_cell: np.ndarray) -> np.ndarray:
         """float64 ``[K, 2]``: the point each node of query ``queries[k]`` steers for (the
-        goal itself when the node's component is the goal's, has no route, or is not free)."""
+        goal itself when the node's component is the goal's, has no route, or is not free).
+
+        The aim is the farthest point in sight among the entries of the next ``horizon``
+        components and the goal. When none is in sight (a one-cell corridor turns at the
+        portal, so the point past it is behind the corner) the node steers for the next
+        portal itself, which lies on the component's own side.
+        """
         q = np.asarray(queries, dtype=np.int64).reshape(-1)
         nodes = np.asarray(nodes_cell, dtype=np.float64).reshape(-1, 2)
         k = q.size
@@ -273,19 +279,22 @@ class CoarseRoutes:
         current = self.graph.node_of(nodes)
         routed = (current >= 0) & self.routed[q, np.maximum(current, 0)]
         h = self.config.horizon
-        cands = np.repeat(goals[:, None, :], h + 1, axis=1)       # [K, h + 1, 2], goal last
+        # [K, h + 2, 2]: the next portal, then the entries, the goal last
+        cands = np.repeat(goals[:, None, :], h + 2, axis=1)
         live = routed & (current != self.goal_nodes[q])
         here = np.maximum(current, 0)
         for j in range(h):
             there = self.next_node[q, here].astype(np.int64)
             step = live & (there != here)
-            cands[step, j] = self.graph.entry(here[step], there[step])
+            if j == 0:
+                cands[step, 0] = self.graph.portal(here[step], there[step])
+            cands[step, j + 1] = self.graph.entry(here[step], there[step])
             live = step & (there != self.goal_nodes[q])
             here = np.where(step, there, here)
-        starts = np.repeat(nodes, h + 1, axis=0)
+        starts = np.repeat(nodes, h + 2, axis=0)
         seen = ~segments_blocked(self.graph.blocked, starts,
-                                 cands.reshape(-1, 2)).reshape(k, h + 1)
-        last = h - np.argmax(seen[:, ::-1], axis=1)
+                                 cands.reshape(-1, 2)).reshape(k, h + 2)
+        last = h + 1 - np.argmax(seen[:, ::-1], axis=1)
         pick = np.where(seen.any(axis=1), last, 0)
         aim = cands[np.arange(k), pick]
         return np.where(routed[:, None], aim, goals)
