@@ -191,7 +191,7 @@ def run_evaluate(args: argparse.Namespace) -> int:
     from lstm_planner_core.scale_free.recall import ScaleFreeRecaller
     from lstm_planner_core.scale_free.train import (
         load_checkpoint,
-        load_network,
+        network_of_checkpoint,
         route_of_checkpoint,
     )
     torch.set_num_threads(args.threads)
@@ -202,7 +202,7 @@ def run_evaluate(args: argparse.Namespace) -> int:
     route = route_of_checkpoint(payload)
     if args.route_block is not None:
         route = dataclasses.replace(route, block_cells=args.route_block)
-    net = load_network(args.model)
+    net = network_of_checkpoint(payload)
     if args.baseline_straight:
         net = straight_to_aim_net(net.config)
     recaller = ScaleFreeRecaller(net, max_steps_factor=factor,

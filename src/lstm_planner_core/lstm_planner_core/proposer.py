@@ -168,12 +168,14 @@ def load_proposer(path: str | Path, config: PlannerConfig = PlannerConfig()) -> 
         from lstm_planner_core.scale_free.recall import ScaleFreeRecaller
         from lstm_planner_core.scale_free.train import (
             load_checkpoint,
-            load_network,
+            network_of_checkpoint,
             route_of_checkpoint,
         )
         try:
-            route = route_of_checkpoint(load_checkpoint(file)) if config.coarse_route else None
-            return SymmetricScaleFree(ScaleFreeRecaller(load_network(file), route=route))
+            payload = load_checkpoint(file)
+            route = route_of_checkpoint(payload) if config.coarse_route else None
+            return SymmetricScaleFree(ScaleFreeRecaller(network_of_checkpoint(payload),
+                                                        route=route))
         except (ScaleFreeError, OSError, RuntimeError) as exc:
             reason = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
             raise ModelLoadError(f"cannot load the model in {model_path}: {reason}") from exc

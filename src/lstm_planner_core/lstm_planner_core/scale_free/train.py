@@ -230,12 +230,17 @@ def route_of_checkpoint(payload: dict[str, Any]) -> RouteConfig:
     return RouteConfig(block_cells=int(block))
 
 
-def load_network(path: str | Path) -> ScaleFreeRecallNet:
-    """The trained network of a checkpoint, in eval mode."""
-    payload = load_checkpoint(path)
+def network_of_checkpoint(payload: dict[str, Any]) -> ScaleFreeRecallNet:
+    """The trained network of a checkpoint's payload (:func:`load_checkpoint`), in eval
+    mode."""
     net = ScaleFreeRecallNet(config_from_dict(NetworkConfig, payload["network_config"]))
     net.load_state_dict(payload["state_dict"])
     return net.eval()
+
+
+def load_network(path: str | Path) -> ScaleFreeRecallNet:
+    """The trained network of a checkpoint file, in eval mode."""
+    return network_of_checkpoint(load_checkpoint(path))
 
 
 def train(data: TrainingData, network: NetworkConfig, config: TrainConfig, out_dir: Path,
