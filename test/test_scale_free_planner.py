@@ -131,3 +131,12 @@ def test_a_recall_out_of_steps_proposes_nothing(model_dir: Path) -> None:
     proposer.recaller.max_steps_factor = 0.0        # two steps: short of every goal here
     paths = proposer.propose(planner.map_context(WALL), STARTS, GOALS)
     assert all(p.shape == (2, 2) and np.isnan(p).all() for p in paths)
+
+
+def test_a_scale_free_checkpoint_of_another_format_version_is_refused_by_name(
+        model_dir: Path, tmp_path: Path) -> None:
+    payload = torch.load(model_dir / "model.pt", weights_only=True)
+    payload["format_version"] = 99
+    torch.save(payload, tmp_path / "model.pt")
+    with pytest.raises(ModelLoadError, match="format version 99"):
+        LearnedPlanner.from_model_dir(tmp_path)

@@ -212,17 +212,22 @@ def _load_quietly(file: Path, map_location: str | torch.device = "cpu") -> Any:
         return torch.load(file, map_location=map_location, weights_only=True)
 
 
-def checkpoint_format(path: str | Path) -> str:
-    """The ``format`` a checkpoint (or a model directory's ``model.pt``) names for itself; ""
-    when it names none or cannot be read (nothing in it is run). The CAE + LSTM checkpoints
-    name none; the scale-free network's name theirs."""
+def checkpoint_data(path: str | Path) -> Any:
+    """The plain data a checkpoint (or a model directory's ``model.pt``) holds, read once with
+    ``weights_only`` (nothing in it is run); None when it cannot be read."""
     file = Path(path)
     if file.is_dir():
         file = file / MODEL_FILE
     try:
-        data = _load_quietly(file)
+        return _load_quietly(file)
     except Exception:  # torch raises many types for a file that is no checkpoint
-        return ""
+        return None
+
+
+def format_of(data: Any) -> str:
+    """The ``format`` that checkpoint data (:func:`checkpoint_data`) names for itself; ""
+    when it names none. The CAE + LSTM checkpoints name none; the scale-free network's name
+    theirs."""
     found = data.get("format", "") if isinstance(data, dict) else ""
     return found if isinstance(found, str) else ""
 

@@ -16,7 +16,8 @@ from lstm_planner_core.checkpoint import (
     MODEL_FILE,
     CheckpointError,
     PathModel,
-    checkpoint_format,
+    checkpoint_data,
+    format_of,
     load_model,
 )
 from lstm_planner_core.devices import device_name
@@ -162,17 +163,18 @@ def load_proposer(path: str | Path, config: PlannerConfig = PlannerConfig()) -> 
     model_path = Path(path)
     file = model_path / MODEL_FILE if model_path.is_dir() else model_path
     from lstm_planner_core.scale_free.train import CHECKPOINT_FORMAT
-    if file.is_file() and checkpoint_format(file) == CHECKPOINT_FORMAT:
+    data = checkpoint_data(file) if file.is_file() else None
+    if format_of(data) == CHECKPOINT_FORMAT:
         from lstm_planner_core.scale_free.attempts import SymmetricScaleFree
         from lstm_planner_core.scale_free.config import ScaleFreeError
         from lstm_planner_core.scale_free.recall import ScaleFreeRecaller
         from lstm_planner_core.scale_free.train import (
-            load_checkpoint,
+            checked_payload,
             network_of_checkpoint,
             route_of_checkpoint,
         )
         try:
-            payload = load_checkpoint(file)
+            payload = checked_payload(data, file)
             route = route_of_checkpoint(payload) if config.coarse_route else None
             return SymmetricScaleFree(ScaleFreeRecaller(network_of_checkpoint(payload),
                                                         route=route))

@@ -215,10 +215,20 @@ def load_checkpoint(path: str | Path) -> dict[str, Any]:
     except Exception as exc:  # torch raises many types for a file that is no checkpoint
         reason = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
         raise ScaleFreeError(f"{path} is not a scale-free recall checkpoint: {reason}") from exc
+    return checked_payload(payload, path)
+
+
+def checked_payload(payload: Any, source: str | Path) -> dict[str, Any]:
+    """``payload``, data already read from ``source``, once it is known to be a checkpoint of
+    this network in this format version.
+
+    Raises:
+        ScaleFreeError: not a checkpoint of this network, or another format version.
+    """
     if not isinstance(payload, dict) or payload.get("format") != CHECKPOINT_FORMAT:
-        raise ScaleFreeError(f"{path} is not a scale-free recall checkpoint")
+        raise ScaleFreeError(f"{source} is not a scale-free recall checkpoint")
     if payload.get("format_version") != CHECKPOINT_VERSION:
-        raise ScaleFreeError(f"{path}: format version {payload.get('format_version')}, "
+        raise ScaleFreeError(f"{source}: format version {payload.get('format_version')}, "
                              f"expected {CHECKPOINT_VERSION}")
     return payload
 
