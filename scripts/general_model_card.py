@@ -183,8 +183,8 @@ def main() -> int:
         promoted="yes" if promoted else "no", promotion_reason=reason,
         baseline=args.baseline, cae_last=json.dumps(cae_last), lstm_last=json.dumps(lstm_last))
     (args.model / "MODEL_CARD.md").write_text(text, encoding="utf-8")
-    print(f"wrote {args.model / 'metrics.json'} and {args.model / 'MODEL_CARD.md'}; default "
-          f"model: {'general' if promoted else 'paper'} ({reason})")
+    print(f"wrote {args.model / 'metrics.json'} and {args.model / 'MODEL_CARD.md'}; preferred "
+          f"over paper: {'general' if promoted else 'paper'} ({reason})")
     return 0
 
 

@@ -102,7 +102,7 @@ def driver() -> Iterator[Node]:
 
 def test_copied_workspace_installs_the_shipped_models(workspace: Path):
     share = workspace / "install" / "lstm_planner_models" / "share" / "lstm_planner_models"
-    for name in ("general", "paper"):
+    for name in ("scale_free", "general", "paper"):
         assert (share / name / "model.pt").is_file()
         assert (share / name / "model.pt").stat().st_size == \
             (ROOT / "models" / name / "model.pt").stat().st_size
@@ -125,8 +125,8 @@ def test_copied_workspace_planner_node_plans_with_the_default_model(workspace: P
                      env=_sourced_env(workspace)) as node:
         ready = rosout.wait_for("ready: model", TIMEOUT_S)
         assert ready is not None, node.output()[-3000:]
-        # The default is the shipped general model, from the workspace's own install.
-        assert str(share / "general") in ready.msg, ready.msg
+        # The default is the shipped scale-free model, from the workspace's own install.
+        assert str(share / "scale_free") in ready.msg, ready.msg
         goal = PoseStamped()
         goal.header.frame_id = "map"
         goal.pose.position.x, goal.pose.position.y = GOAL

@@ -116,7 +116,7 @@ def test_readme_quick_tour_runs_as_written(tmp_path, spare_domain_id):
     assert "done: 2 maps" in res.stdout  # dataset_client's last line
     # demo planned with the installed shipped model on the installed shipped map.
     assert re.search(r"map: \S*share/lstm_planner_models/paper/maps/map_00\.yaml", res.stdout)
-    assert re.search(r"shipped model \S*share/lstm_planner_models/general", res.stdout)
+    assert re.search(r"shipped model \S*share/lstm_planner_models/scale_free", res.stdout)
     # The paper model on its own maps, network only: the tour's 100 pairs a map all but solve.
     summary = json.loads((clone / "runs/tour/eval_paper/summary.json").read_text())
     assert summary["table3"]["mean_success_rate"] > 0.95

@@ -4,7 +4,7 @@ The public API, in the manner of nav2_simple_commander's ``BasicNavigator``::
 
     from lstm_planner_core import LearnedPlanner, PlannerConfig, load_map
 
-    planner = LearnedPlanner.from_model_dir("models/general", PlannerConfig())
+    planner = LearnedPlanner.from_model_dir("models/scale_free", PlannerConfig())
     result = planner.plan(load_map("map.yaml"), (0.5, 0.5), (3.0, 2.0))
     if result.ok:
         print(result.source.value, result.path_m)      # float64 [T, 2], metres

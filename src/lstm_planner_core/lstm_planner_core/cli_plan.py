@@ -53,9 +53,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         help="CSV with header start_x,start_y,goal_x,goal_y (metres); planned "
                              "as one batch (instead of --start/--goal)")
     parser.add_argument("--model", type=Path, default=None, metavar="DIR",
-                        help="model directory (default: the shipped model: models/general once "
-                             "its metrics.json shows it beating models/paper on unseen "
-                             "maps, else models/paper)")
+                        help="model directory (default: the shipped model its metrics.json "
+                             "proves best: models/scale_free as shipped, else models/general, "
+                             "else models/paper)")
     parser.add_argument("--no-repair", action="store_true",
                         help="network only: SUCCESS iff the network's path is collision-free, "
                              "the network's path is returned either way")

@@ -7,8 +7,8 @@
 planner_node:
   ros__parameters:
     # Model directory holding model.pt; "" = the shipped model installed in
-    # share/lstm_planner_models/ (general when its metrics.json shows it beating paper on
-    # unseen maps, as shipped; else paper). Read at start-up only.
+    # share/lstm_planner_models/, chosen by each model's metrics.json (scale_free as shipped:
+    # it beats general on real maps, which beats paper on unseen maps). Read at start-up only.
     model_path: ""
     # Torch device of the network's map encoder: cpu, cuda, cuda:N or auto (recall runs on
     # the CPU). Read at start-up only.

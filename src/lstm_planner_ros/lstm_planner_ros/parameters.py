@@ -176,9 +176,10 @@ def models_share_dir() -> Path | None:
 
 def default_model_path() -> str:
     """The shipped model installed in share/lstm_planner_models/, chosen by the core's one rule
-    (:func:`lstm_planner_core.models.choose_model`: ``general`` once its metrics show it
-    beating ``paper`` on unseen maps, else ``paper``, also when absent, so the start-up error
-    says where it looked)."""
+    (:func:`lstm_planner_core.models.choose_model`: ``scale_free`` once its metrics show it
+    beating ``general`` on real maps, else ``general`` once its metrics show it beating
+    ``paper`` on unseen maps, else ``paper``, also when absent, so the start-up error says where
+    it looked)."""
     share = models_share_dir()
     return str(choose_model(share if share is not None else Path("share") / MODELS_PACKAGE).path)
 
