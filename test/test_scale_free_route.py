@@ -94,6 +94,32 @@ def test_at_a_corner_of_a_one_cell_corridor_the_node_steers_for_the_portal_it_se
     np.testing.assert_allclose(routes.aims(np.array([0]), np.array([[3.5, 2.6]])), goal)
 
 
+def test_in_a_block_whose_component_bends_the_node_steers_along_the_components_own_way():
+    # two 4 x 4 blocks: the left one's free cells are a U (row 0 and columns 0 and 3 down to
+    # row 2), the right one is open; the U's right arm touches it in rows 0-2
+    blocked = np.zeros((4, 8), dtype=bool)
+    blocked[1:3, 1:3] = True
+    blocked[3, 0:4] = True
+    graph = BlockGraph(blocked, 4)
+    assert graph.nodes == 2
+    np.testing.assert_allclose(graph.portal(np.array([0]), np.array([1])), [[4.0, 1.5]])
+    # from the bottom of the left arm to the cell beside the portal, round the U
+    np.testing.assert_allclose(graph.inner_way(np.array([0.5, 2.5]), np.array([4.0, 1.5])),
+                               [[0.5, 1.5], [0.5, 0.5], [1.5, 0.5], [2.5, 0.5], [3.5, 0.5],
+                                [3.5, 1.5]])
+    assert graph.inner_way(np.array([3.5, 1.5]), np.array([4.0, 1.5])).shape == (0, 2)
+    goal = np.array([[6.5, 3.5]])
+    routes = CoarseRoutes(graph, np.array([[0.5, 2.5]]), goal, RouteConfig(block_cells=4))
+    # the portal, the entry and the goal are all behind the U's middle: the aim is the
+    # farthest cell centre the node sees on the way round, the top of its own arm
+    node = np.array([[0.5, 2.5]])
+    aim = routes.aims(np.array([0]), node)
+    np.testing.assert_allclose(aim, [[0.5, 0.5]])
+    assert not polyline_blocked(blocked, np.concatenate([node, aim])).any()
+    # from the top of the U the goal is in sight
+    np.testing.assert_allclose(routes.aims(np.array([0]), np.array([[2.5, 0.5]])), goal)
+
+
 def test_a_side_with_two_openings_has_its_portal_in_one_of_them_not_on_the_wall():
     blocked = np.zeros((8, 16), dtype=bool)
     blocked[1:7, 8] = True               # the right block's first column, open in rows 0 and 7

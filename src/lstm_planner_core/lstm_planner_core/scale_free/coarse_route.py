@@ -15,14 +15,18 @@ One Dijkstra from the goal's component gives every component's cost-to-go and it
 component; :meth:`CoarseRoutes.aims` turns that into the point each query's recall steers for:
 the farthest of the next ``horizon`` portal *entries* (half a cell past each portal, into the
 next component, so a node that reaches one has crossed; the goal last) that the node sees over
-a free straight segment, else the first. The recall network does the rest: it steps in the map's
-own cells towards that point, so the route only has to say which door, not how to pass it.
+a free straight segment. When it sees none (its component bends, so the next portal is behind a
+wall of its own block), the aim is the farthest cell centre it sees on the component's own
+shortest way to that portal, else the portal itself. The recall network does the rest: it steps
+in the map's own cells towards that point, so the route only has to say which door, not how to
+pass it.
 All coordinates are continuous cell coordinates ``(col, row)``.
 """
 
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
@@ -166,6 +170,38 @@ class BlockGraph:
         out = self.labels[np.clip(row, 0, rows - 1), np.clip(col, 0, cols - 1)]
         return np.where(inside, out, -1)
 
+    def inner_way(self, node_cell: np.ndarray, point_cell: np.ndarray) -> np.ndarray:
+        """float64 ``[T, 2]``: the cell centres of a shortest 4-connected way inside the
+        component of ``node_cell`` ``[2]``, from the cell after the node's own to the
+        component's cell nearest ``point_cell`` ``[2]`` (a portal on the component's side);
+        empty when the node's cell is that cell or blocked. A component lies in one block, so
+        the way has fewer than ``block_cells ** 2`` cells."""
+        col, row = (int(math.floor(v)) for v in node_cell)
+        rows, cols = self.labels.shape
+        if not (0 <= row < rows and 0 <= col < cols) or self.labels[row, col] < 0:
+            return np.zeros((0, 2))
+        comp, f = self.labels[row, col], self.block_cells
+        r0, c0 = row - row % f, col - col % f
+        cells = [(r, c) for r in range(r0, min(r0 + f, rows)) for c in range(c0, min(c0 + f, cols))
+                 if self.labels[r, c] == comp]
+        centre = np.asarray(cells, dtype=np.float64)[:, ::-1] + 0.5
+        target = cells[int(np.argmin(np.linalg.norm(centre - np.asarray(point_cell), axis=1)))]
+        back: dict[tuple[int, int], tuple[int, int] | None] = {(row, col): None}
+        todo = deque([(row, col)])
+        while todo and target not in back:
+            r, c = todo.popleft()
+            for nxt in ((r + 1, c), (r - 1, c), (r, c + 1), (r, c - 1)):
+                if nxt not in back and r0 <= nxt[0] < r0 + f and c0 <= nxt[1] < c0 + f \
+                        and nxt[0] < rows and nxt[1] < cols and self.labels[nxt] == comp:
+                    back[nxt] = (r, c)
+                    todo.append(nxt)
+        way: list[tuple[int, int]] = []
+        at: tuple[int, int] | None = target
+        while at is not None and at != (row, col):
+            way.append(at)
+            at = back.get(at)
+        return np.asarray(way[::-1], dtype=np.float64).reshape(-1, 2)[:, ::-1] + 0.5
+
     def _lookup(self, a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(int64 ``[N]`` the edge row of each pair ``a[i], b[i]``, either way round; bool
         ``[N]`` the pair is an edge: where it is not, the row is meaningless)."""
@@ -269,7 +305,9 @@ class CoarseRoutes:
 
         The aim is the farthest point in sight among the entries of the next ``horizon``
         components and the goal. When none is in sight (a one-cell corridor turns at the
-        portal, so the point past it is behind the corner) the node steers for the next
+        portal, so the point past it is behind the corner, or the node's component bends
+        inside its block) the node steers for the farthest cell centre in sight on the
+        component's own way to the next portal (:meth:`BlockGraph.inner_way`), else for the
         portal itself, which lies on the component's own side.
         """
         q = np.asarray(queries, dtype=np.int64).reshape(-1)
@@ -283,11 +321,13 @@ class CoarseRoutes:
         cands = np.repeat(goals[:, None, :], h + 2, axis=1)
         live = routed & (current != self.goal_nodes[q])
         here = np.maximum(current, 0)
+        first = np.zeros(k, dtype=bool)              # the node has a next portal
         for j in range(h):
             there = self.next_node[q, here].astype(np.int64)
             step = live & (there != here)
             if j == 0:
                 cands[step, 0] = self.graph.portal(here[step], there[step])
+                first = step
             cands[step, j + 1] = self.graph.entry(here[step], there[step])
             live = step & (there != self.goal_nodes[q])
             here = np.where(step, there, here)
@@ -297,4 +337,11 @@ class CoarseRoutes:
         last = h + 1 - np.argmax(seen[:, ::-1], axis=1)
         pick = np.where(seen.any(axis=1), last, 0)
         aim = cands[np.arange(k), pick]
+        for i in np.flatnonzero(first & ~seen.any(axis=1)).tolist():
+            way = self.graph.inner_way(nodes[i], cands[i, 0])
+            if way.shape[0]:
+                free = ~segments_blocked(self.graph.blocked,
+                                         np.repeat(nodes[i:i + 1], way.shape[0], axis=0), way)
+                if free.any():
+                    aim[i] = way[way.shape[0] - 1 - int(np.argmax(free[::-1]))]
         return np.where(routed[:, None], aim, goals)
