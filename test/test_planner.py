@@ -356,7 +356,9 @@ def test_slam_like_map_with_unknown_cells_and_robot_radius() -> None:
         grid[r:r + 4, c:c + 4] = 100
     occ = OccupancyMap(grid, 0.05, (-7.3, 2.15))
     blocking = BlockingConfig(robot_radius_m=0.12)
-    config = PlannerConfig(blocking=blocking, repair_time_budget_s=1.0)
+    # This test is about validity, not speed: a search budget no machine runs out of, also for
+    # the pure-Python search that test_native_off runs it with on a slow, loaded machine.
+    config = PlannerConfig(blocking=blocking, repair_time_budget_s=60.0)
     start, goal = np.array([-5.0, 4.0]), np.array([10.0, 4.0])
     planner = LearnedPlanner(StraightLine(), config)
     result = planner.plan(occ, start, goal)
