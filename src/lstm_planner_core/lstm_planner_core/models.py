@@ -159,9 +159,9 @@ def choose_model(models_root: Path) -> ModelChoice:
     scale_free = models_root / SCALE_FREE
     general = models_root / GENERAL
     ok, why_scale_free = scale_free_beats_general(scale_free)
-    general_ok, why_general = general_beats_paper(general)
     if ok:
         return ModelChoice(scale_free, SCALE_FREE, why_scale_free)
+    general_ok, why_general = general_beats_paper(general)
     if general_ok:
         return ModelChoice(general, GENERAL, f"{why_general}; {why_scale_free}")
     return ModelChoice(models_root / PAPER, PAPER, why_general)

@@ -184,6 +184,7 @@ class BlockGraph:
         r0, c0 = row - row % f, col - col % f
         cells = [(r, c) for r in range(r0, min(r0 + f, rows)) for c in range(c0, min(c0 + f, cols))
                  if self.labels[r, c] == comp]
+        members = set(cells)
         centre = np.asarray(cells, dtype=np.float64)[:, ::-1] + 0.5
         target = cells[int(np.argmin(np.linalg.norm(centre - np.asarray(point_cell), axis=1)))]
         back: dict[tuple[int, int], tuple[int, int] | None] = {(row, col): None}
@@ -191,8 +192,7 @@ class BlockGraph:
         while todo and target not in back:
             r, c = todo.popleft()
             for nxt in ((r + 1, c), (r - 1, c), (r, c + 1), (r, c - 1)):
-                if nxt not in back and r0 <= nxt[0] < r0 + f and c0 <= nxt[1] < c0 + f \
-                        and nxt[0] < rows and nxt[1] < cols and self.labels[nxt] == comp:
+                if nxt in members and nxt not in back:
                     back[nxt] = (r, c)
                     todo.append(nxt)
         way: list[tuple[int, int]] = []
